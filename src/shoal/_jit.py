@@ -1,0 +1,59 @@
+"""The one Numba decorator of shoal's compiled code, and where its cache lives.
+
+``error_model="numpy"`` lets a division by zero give inf/nan instead of a
+checked exception (the engine's divergence check catches non-finite values),
+which removes a branch from every division in the hot loop.
+
+Numba checks a cached function against its own source file only, not against
+the functions it calls; after an edit to one module, a kernel cached from
+another would run stale code. So shoal's cache lives in a folder named by a
+hash of all of shoal's sources (``~/.cache/shoal/numba/<hash>``, or
+``$SHOAL_CACHE_DIR/<hash>``), unless ``NUMBA_CACHE_DIR`` is set.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+import numba
+from numba import njit
+
+__all__ = ["kernel", "cache_dir"]
+
+
+def _source_hash() -> str:
+    h = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.rglob("*.py")):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    h.update(numba.__version__.encode())
+    return h.hexdigest()[:16]
+
+
+def cache_dir() -> Path:
+    """The folder that holds shoal's compiled kernels."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return Path(os.environ["NUMBA_CACHE_DIR"])
+    base = os.environ.get("SHOAL_CACHE_DIR") or Path.home() / ".cache" / "shoal" / "numba"
+    return Path(base) / _source_hash()
+
+
+if not os.environ.get("NUMBA_CACHE_DIR"):
+    numba.config.CACHE_DIR = str(cache_dir())
+
+
+def kernel(func=None, /, *args, **options):
+    """``numba.njit`` with shoal's defaults: cached on disk, NumPy error model.
+
+    Use bare (``@kernel``) or with a signature and options
+    (``@kernel(signature, parallel=True)``).
+    """
+    options.setdefault("cache", True)
+    options.setdefault("error_model", "numpy")
+    if callable(func) and not args:
+        return njit(**options)(func)
+    if func is None:
+        return njit(**options)
+    return njit(func, *args, **options)

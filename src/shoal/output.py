@@ -1,0 +1,194 @@
+"""Results as xarray Datasets and files: netCDF time series, CSV/JSON metrics, provenance.
+
+:func:`to_dataset` gives the recorded channels with dimensions
+(scheme, time, vessel, dof) and units as attributes; :func:`write_results`
+writes a results folder atomically (to a temporary folder, renamed at the
+end), so a run that fails leaves nothing that looks complete.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from .metrics import metrics_table, table3
+from .simulation import CHANNELS, BatchResult
+
+__all__ = ["to_dataset", "write_results", "markdown_table", "provenance"]
+
+_EARTH = ("x", "y", "psi")
+_BODY = ("u", "v", "r")
+_FRAME = {
+    "eta": _EARTH, "nu": _BODY, "eta_d": _EARTH, "eta_e": _EARTH, "v_e": _EARTH,
+    "tau_c": _BODY, "tau": _BODY, "theta": _EARTH, "theta_hat": _EARTH,
+}  # fmt: skip
+
+
+def to_dataset(result: BatchResult) -> xr.Dataset:
+    """The recorded time series as an xarray Dataset.
+
+    Dimensions: ``scheme`` (run label), ``time`` (s), ``vessel`` (1-based),
+    ``dof_earth`` (x, y, psi) or ``dof_body`` (u, v, r). Each variable's
+    ``units`` attribute lists the units per component.
+    """
+    labels = [r.label for r in result.runs]
+    if len(set(labels)) != len(labels):
+        labels = [f"{r.label}#{i}" for i, r in enumerate(result.runs)]
+    n_v = result.records.shape[2]
+    coords = {
+        "scheme": labels,
+        "time": ("time", result.time, {"units": "s", "long_name": "time"}),
+        "vessel": np.arange(1, n_v + 1),
+        "dof_earth": list(_EARTH),
+        "dof_body": list(_BODY),
+    }
+    data = {}
+    for name, (off, meaning, units) in CHANNELS.items():
+        dof = "dof_earth" if _FRAME[name] == _EARTH else "dof_body"
+        data[name] = (
+            ("scheme", "time", "vessel", dof),
+            result.records[..., off : off + 3],
+            {"long_name": meaning, "units": units},
+        )
+    data["tau_max"] = (
+        ("scheme", "vessel", "dof_body"),
+        np.stack([_pad(r.tau_max, n_v) for r in result.runs]),
+        {"long_name": "upper actuator limits", "units": "N, N, N m"},
+    )
+    data["tau_min"] = (
+        ("scheme", "vessel", "dof_body"),
+        np.stack([_pad(r.tau_min, n_v) for r in result.runs]),
+        {"long_name": "lower actuator limits", "units": "N, N, N m"},
+    )
+    data["diverged"] = (
+        ("scheme",),
+        result.diverged.astype(np.int8),
+        {"long_name": "1 if the run diverged"},
+    )
+    ds = xr.Dataset(data, coords=coords)
+    ds.attrs.update(
+        {
+            "title": "shoal formation-control simulation",
+            "dt_s": result.options.dt,
+            "t_end_s": result.options.t_end,
+            "integrator": "classical RK4, fixed step",
+        }
+    )
+    return ds
+
+
+def markdown_table(df) -> str:
+    """A pandas DataFrame as a GitHub Markdown table (numbers to 4 significant digits)."""
+
+    def fmt(v):
+        if isinstance(v, bool | np.bool_):
+            return "yes" if v else "no"
+        if isinstance(v, float | np.floating):
+            if not np.isfinite(v):
+                return "-"
+            return f"{v:.4g}"
+        return str(v)
+
+    lines = ["| " + " | ".join(map(str, df.columns)) + " |"]
+    lines.append("|" + "|".join("---" for _ in df.columns) + "|")
+    for row in df.itertuples(index=False):
+        lines.append("| " + " | ".join(fmt(v) for v in row) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _pad(a: np.ndarray, n: int) -> np.ndarray:
+    out = np.full((n, 3), np.nan)
+    out[: len(a)] = a
+    return out
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.floating | float):
+        f = float(obj)
+        return f if np.isfinite(f) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+def provenance(result: BatchResult, scenario=None, extra: dict | None = None) -> dict:
+    """What produced these numbers: versions, scenario as resolved and its hash, timings."""
+    from . import __version__
+    from .scenarios import describe_scenario
+
+    resolved = describe_scenario(scenario) if scenario is not None else None
+    text = json.dumps(_jsonable(resolved), sort_keys=True)
+    rec = {
+        "shoal_version": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "numba": __import__("numba").__version__,
+        "machine": platform.machine(),
+        "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "scenario": resolved,
+        "scenario_sha256": hashlib.sha256(text.encode()).hexdigest(),
+        "kernel_wall_time_s": result.wall_time,
+        "diverged": {
+            r.label: result.failure_message(i)
+            for i, r in enumerate(result.runs)
+            if result.diverged[i]
+        },
+    }
+    rec.update(extra or {})
+    return _jsonable(rec)
+
+
+def write_results(
+    result: BatchResult, folder: str | os.PathLike, scenario=None, extra: dict | None = None
+) -> Path:
+    """Write ``timeseries.nc``, ``metrics.csv``, ``metrics.json``, ``table3.md`` (when the
+    paper's four schemes are present) and ``provenance.json`` into ``folder``.
+
+    Everything goes to a temporary sibling folder first and is renamed into
+    place at the end; an existing ``folder`` is replaced.
+    """
+    folder = Path(folder)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.partial-", dir=folder.parent))
+    try:
+        ds = to_dataset(result)
+        if ds.sizes["time"]:
+            enc = {name: {"zlib": True, "complevel": 4} for name in CHANNELS}
+            ds.to_netcdf(tmp / "timeseries.nc", engine="netcdf4", encoding=enc)
+        mt = metrics_table(result)
+        mt.to_csv(tmp / "metrics.csv", index=False)
+        (tmp / "metrics.json").write_text(
+            json.dumps(_jsonable(mt.to_dict(orient="records")), indent=1)
+        )
+        labels = {r.label for r in result.runs}
+        if {"SC-ESO", "ESO", "HGO", "none"} <= labels:
+            t3 = table3(result)
+            (tmp / "table3.md").write_text(markdown_table(t3))
+            t3.to_csv(tmp / "table3.csv", index=False)
+        (tmp / "provenance.json").write_text(
+            json.dumps(provenance(result, scenario, extra), indent=1)
+        )
+        if folder.exists():
+            shutil.rmtree(folder)
+        tmp.rename(folder)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return folder

@@ -1,0 +1,209 @@
+"""Virtual-leader paths built of line and arc segments (Fu et al. 2021, Eq. 35).
+
+A path starts at a pose (x0, y0, psi0) and chains segments, each beginning
+where the previous one ends with the same heading (so a path is continuous in
+position and heading by construction). A segment has a length L (m) and a
+curvature kappa (1/m; 0 for a line, +1/radius for a left/counter-clockwise
+turn, -1/radius for a right turn). The leader traverses it at constant speed
+U (m/s), so at arc length sigma into a segment that starts at (xs, ys, psis)::
+
+    psi_t      = psis + kappa sigma                 (continuous heading, rad)
+    p_t        = ps + sigma [cos psis, sin psis]                      (line)
+               = ps + [sin psi_t - sin psis, cos psis - cos psi_t] / kappa  (arc)
+    p_t_dot    = U [cos psi_t, sin psi_t],  r_t = U kappa
+    p_t_ddot   = U^2 kappa [-sin psi_t, cos psi_t],  r_t_dot = 0
+
+Past the end the last segment is continued. The paper's U path (Eq. 35) is
+:func:`paper_u_path`: a 40 pi m line east from (0, 50), a right half-circle of
+radius 20 m and a 40 pi m line west, at 1 m/s.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._jit import kernel
+
+__all__ = ["Line", "Arc", "Path", "paper_u_path", "straight_line", "circle", "SEG_SIZE"]
+
+# Segment row layout for the kernels.
+SEG_S0, SEG_X0, SEG_Y0, SEG_PSI0, SEG_KAPPA, SEG_LENGTH = range(6)
+SEG_SIZE = 6
+_LINE_KAPPA = 1e-12  # below this |kappa| a segment is evaluated as a line
+
+
+@dataclass(frozen=True)
+class Line:
+    """A straight segment of ``length`` metres."""
+
+    length: float
+
+    @property
+    def curvature(self) -> float:
+        return 0.0
+
+
+@dataclass(frozen=True)
+class Arc:
+    """A circular arc of ``radius`` metres turning by ``angle`` radians.
+
+    ``angle`` > 0 turns left (counter-clockwise, heading increasing), < 0 right.
+    """
+
+    radius: float
+    angle: float
+
+    @property
+    def length(self) -> float:
+        return self.radius * abs(self.angle)
+
+    @property
+    def curvature(self) -> float:
+        return math.copysign(1.0 / self.radius, self.angle)
+
+
+@dataclass(frozen=True)
+class Path:
+    """A chain of :class:`Line` and :class:`Arc` segments traversed at ``speed`` m/s.
+
+    Attributes:
+        start: (x0, y0, psi0) in m, m, rad.
+        segments: the segments in order.
+        speed: leader speed U along the path (m/s).
+    """
+
+    start: tuple[float, float, float]
+    segments: tuple[Line | Arc, ...]
+    speed: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "start", tuple(float(v) for v in self.start))
+        object.__setattr__(self, "segments", tuple(self.segments))
+        if len(self.start) != 3 or not all(math.isfinite(v) for v in self.start):
+            raise ValueError(
+                f"path start must be three finite numbers (x, y, psi), got {self.start}"
+            )
+        if not self.segments:
+            raise ValueError("a path needs at least one segment")
+        for i, seg in enumerate(self.segments):
+            if isinstance(seg, Arc):
+                if not (seg.radius > 0 and math.isfinite(seg.radius)):
+                    raise ValueError(f"segments[{i}]: arc radius must be > 0, got {seg.radius}")
+                if not (seg.angle != 0 and math.isfinite(seg.angle)):
+                    raise ValueError(f"segments[{i}]: arc angle must be non-zero, got {seg.angle}")
+            elif isinstance(seg, Line):
+                if not (seg.length > 0 and math.isfinite(seg.length)):
+                    raise ValueError(f"segments[{i}]: line length must be > 0, got {seg.length}")
+            else:
+                raise TypeError(f"segments[{i}] must be a Line or an Arc, got {type(seg).__name__}")
+        if not (self.speed > 0 and math.isfinite(self.speed)):
+            raise ValueError(f"path speed must be > 0 m/s, got {self.speed}")
+
+    @property
+    def length(self) -> float:
+        """Total length (m)."""
+        return sum(seg.length for seg in self.segments)
+
+    @property
+    def duration(self) -> float:
+        """Time to traverse the path at ``speed`` (s)."""
+        return self.length / self.speed
+
+    def table(self) -> np.ndarray:
+        """Segment table for the kernels: rows (s0, x0, y0, psi0, kappa, length)."""
+        rows = np.empty((len(self.segments), SEG_SIZE))
+        x, y, psi = self.start
+        s0 = 0.0
+        for i, seg in enumerate(self.segments):
+            kappa, length = seg.curvature, seg.length
+            rows[i] = (s0, x, y, psi, kappa, length)
+            x, y, psi = _segment_pose(x, y, psi, kappa, length)
+            s0 += length
+        return rows
+
+    def evaluate(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """eta_t, eta_t_dot, eta_t_ddot at time(s) t: arrays of shape (..., 3)."""
+        table = self.table()
+        t_arr = np.atleast_1d(np.asarray(t, dtype=float))
+        out = np.empty((t_arr.size, 9))
+        for k, tk in enumerate(t_arr.ravel()):
+            leader_state(table, table.shape[0], self.speed, tk, out[k])
+        shape = np.shape(t) + (3,)
+        return out[:, 0:3].reshape(shape), out[:, 3:6].reshape(shape), out[:, 6:9].reshape(shape)
+
+
+def _segment_pose(x, y, psi, kappa, sigma):
+    """Pose after ``sigma`` metres along a segment of curvature ``kappa`` from (x, y, psi)."""
+    if abs(kappa) < _LINE_KAPPA:
+        return x + sigma * math.cos(psi), y + sigma * math.sin(psi), psi
+    psi1 = psi + kappa * sigma
+    return (
+        x + (math.sin(psi1) - math.sin(psi)) / kappa,
+        y - (math.cos(psi1) - math.cos(psi)) / kappa,
+        psi1,
+    )
+
+
+@kernel
+def leader_state(table, n_seg, speed, t, out):
+    """Write [eta_t, eta_t_dot, eta_t_ddot] (9 values) of the leader at time t (s).
+
+    ``table`` rows are (s0, x0, y0, psi0, kappa, length); the first ``n_seg``
+    rows are used. The segment holding arc length s = U t is found by a scan
+    (paths have few segments); before 0 and past the end the first and last
+    segments are extended.
+    """
+    s = speed * t
+    k = 0
+    while k < n_seg - 1 and s >= table[k + 1, SEG_S0]:
+        k += 1
+    sigma = s - table[k, SEG_S0]
+    x0 = table[k, SEG_X0]
+    y0 = table[k, SEG_Y0]
+    psi0 = table[k, SEG_PSI0]
+    kappa = table[k, SEG_KAPPA]
+    psi = psi0 + kappa * sigma
+    cp = math.cos(psi)
+    sp = math.sin(psi)
+    if abs(kappa) < _LINE_KAPPA:
+        out[0] = x0 + sigma * math.cos(psi0)
+        out[1] = y0 + sigma * math.sin(psi0)
+    else:
+        out[0] = x0 + (sp - math.sin(psi0)) / kappa
+        out[1] = y0 - (cp - math.cos(psi0)) / kappa
+    out[2] = psi
+    out[3] = speed * cp
+    out[4] = speed * sp
+    out[5] = speed * kappa
+    a = speed * speed * kappa
+    out[6] = -a * sp
+    out[7] = a * cp
+    out[8] = 0.0
+
+
+def paper_u_path() -> Path:
+    """The paper's 'U' trajectory (Eq. 35) with a continuous heading (READING.md item 9).
+
+    x = t, y = 50 for t < 40 pi; x = 40 pi + 20 sin 0.05t, y = 30 + 20 cos 0.05t
+    for 40 pi <= t < 60 pi; x = 100 pi - t, y = 10 after. Heading 0, then
+    turning at -0.05 rad/s, then -pi.
+    """
+    return Path(
+        start=(0.0, 50.0, 0.0),
+        segments=(Line(40 * math.pi), Arc(20.0, -math.pi), Line(40 * math.pi)),
+        speed=1.0,
+    )
+
+
+def straight_line(start=(0.0, 0.0, 0.0), length: float = 300.0, speed: float = 1.0) -> Path:
+    """A single straight segment."""
+    return Path(start=start, segments=(Line(length),), speed=speed)
+
+
+def circle(center=(0.0, 0.0), radius: float = 30.0, turns: float = 1.0, speed: float = 1.0) -> Path:
+    """A counter-clockwise circle starting south of ``center``, heading east."""
+    start = (center[0], center[1] - radius, 0.0)
+    return Path(start=start, segments=(Arc(radius, 2 * math.pi * turns),), speed=speed)

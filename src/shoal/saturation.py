@@ -1,0 +1,80 @@
+"""Saturation functions: the generalized SC function (Fu et al. 2021, Eq. 12) and the clip (Eq. 38).
+
+The generalized saturation-constraint (SC) function with 0 < w < p::
+
+    s(e) = e                                              |e| <= w
+    s(e) =  w + (e - w) / sqrt(1 + ((e - w) / (p - w))^2)     e > w
+    s(e) = -w + (e + w) / sqrt(1 + ((e + w) / (p - w))^2)     e < -w
+
+is odd, strictly increasing, C1 and bounded, |s| < p; its derivative is 1 in
+the band and (1 + ((|e| - w) / (p - w))^2)^(-3/2) outside. The controller uses
+it in place of its error terms; :class:`SaturationKind` also offers the
+identity (no saturation) and a plain clip at p, for the baseline readings of
+READING.md item 7. The actuator clip of Eq. 38 is applied by the plant.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+
+import numpy as np
+
+from ._jit import kernel
+
+__all__ = ["SaturationKind", "sc", "sc_prime", "saturate", "actuator_clip"]
+
+
+class SaturationKind(enum.IntEnum):
+    """The function S applied to the controller's error terms."""
+
+    IDENTITY = 0
+    """S(e) = e: no saturation constraint."""
+    SC = 1
+    """The generalized SC function of Eq. 12."""
+    CLIP = 2
+    """S(e) = clip(e, -p, p), S' = 1 inside and 0 outside (a hard saturation)."""
+
+
+@kernel
+def sc(e, w, p):
+    """Generalized SC function s(e) of Eq. 12 (units of e), 0 < w < p."""
+    if e > w:
+        x = e - w
+        q = x / (p - w)
+        return w + x / math.sqrt(1.0 + q * q)
+    if e < -w:
+        x = e + w
+        q = x / (p - w)
+        return -w + x / math.sqrt(1.0 + q * q)
+    return e
+
+
+@kernel
+def sc_prime(e, w, p):
+    """ds/de of Eq. 12: 1 for |e| <= w, (1 + ((|e| - w)/(p - w))^2)^(-3/2) outside."""
+    a = abs(e)
+    if a <= w:
+        return 1.0
+    q = (a - w) / (p - w)
+    g = 1.0 + q * q
+    return 1.0 / (g * math.sqrt(g))
+
+
+@kernel
+def saturate(kind, e, w, p):
+    """(S(e), S'(e)) for a :class:`SaturationKind` code ``kind``."""
+    if kind == 1:
+        return sc(e, w, p), sc_prime(e, w, p)
+    if kind == 2:
+        if e > p:
+            return p, 0.0
+        if e < -p:
+            return -p, 0.0
+        return e, 1.0
+    return e, 1.0
+
+
+def actuator_clip(tau_c: np.ndarray, tau_min: np.ndarray, tau_max: np.ndarray) -> np.ndarray:
+    """Eq. 38: tau = min(max(tau_c, tau_min), tau_max), componentwise (N, N, N m)."""
+    return np.minimum(np.maximum(tau_c, tau_min), tau_max)
