@@ -7,7 +7,7 @@ which removes a branch from every division in the hot loop.
 Numba checks a cached function against its own source file only, not against
 the functions it calls; after an edit to one module, a kernel cached from
 another would run stale code. So shoal's cache lives in a folder named by a
-hash of all of shoal's sources (``~/.cache/shoal/numba/<hash>``, or
+hash of the sources of shoal's compiled modules (``~/.cache/shoal/numba/<hash>``, or
 ``$SHOAL_CACHE_DIR/<hash>``), unless ``NUMBA_CACHE_DIR`` is set.
 """
 
@@ -23,9 +23,16 @@ from numba import njit
 __all__ = ["kernel", "cache_dir"]
 
 
+# The modules that hold compiled code (their edits must invalidate the cache).
+_KERNEL_MODULES = (
+    "_jit.py", "vessel.py", "disturbances.py", "path.py", "formation.py", "saturation.py",
+    "observers.py", "controllers.py", "simulation.py",
+)  # fmt: skip
+
+
 def _source_hash() -> str:
     h = hashlib.sha256()
-    for path in sorted(Path(__file__).parent.rglob("*.py")):
+    for path in (Path(__file__).parent / name for name in _KERNEL_MODULES):
         h.update(path.name.encode())
         h.update(path.read_bytes())
     h.update(numba.__version__.encode())
