@@ -52,13 +52,22 @@ if not os.environ.get("NUMBA_CACHE_DIR"):
 
 
 def kernel(func=None, /, *args, **options):
-    """``numba.njit`` with shoal's defaults: cached on disk, NumPy error model.
+    """``numba.njit`` with shoal's defaults: cached on disk, NumPy error model, and no
+    reference counting (``_nrt=False``).
+
+    Without reference counting a function cannot allocate arrays, but it also
+    does not increment and decrement (atomically) the count of every array it
+    touches, which halves the cost of the closed loop. The engine's functions
+    that allocate scratch space pass ``_nrt=True``. Use this decorator for
+    your own observers and controllers too: they only read their inputs and
+    write their outputs.
 
     Use bare (``@kernel``) or with a signature and options
-    (``@kernel(signature, parallel=True)``).
+    (``@kernel(signature, parallel=True, _nrt=True)``).
     """
     options.setdefault("cache", True)
     options.setdefault("error_model", "numpy")
+    options.setdefault("_nrt", False)
     if callable(func) and not args:
         return njit(**options)(func)
     if func is None:

@@ -25,7 +25,7 @@ import numpy as np
 from numba import types
 
 from ._jit import kernel
-from .saturation import SaturationKind, saturate
+from .saturation import SaturationKind, saturate_fast, saturate_value
 from .vessel import cbar_mul, mbar_mul
 
 __all__ = ["Controller", "Backstepping", "CONTROL_SIGNATURE", "wrap_angle"]
@@ -64,10 +64,11 @@ def _backstepping(p, m, t, meas, ref, theta_hat, out):
     c = meas[6]
     s = meas[7]
     e = (meas[0] - ref[0], meas[1] - ref[1], wrap_angle(meas[2] - ref[2]))
+    # p = [kind, w(3), p(3), Kp(3), Kq(3), K(3), 1/(p - w)(3)]
     # v_d = eta_d_dot - K S(eta_e); v_d_dot = eta_d_ddot - K S'(eta_e) (eta_dot - eta_d_dot)
-    s0, ds0 = saturate(kind, e[0], p[1], p[4])
-    s1, ds1 = saturate(kind, e[1], p[2], p[5])
-    s2, ds2 = saturate(kind, e[2], p[3], p[6])
+    s0, ds0 = saturate_fast(kind, e[0], p[1], p[4], p[16])
+    s1, ds1 = saturate_fast(kind, e[1], p[2], p[5], p[17])
+    s2, ds2 = saturate_fast(kind, e[2], p[3], p[6], p[18])
     vd0 = ref[3] - p[13] * s0
     vd1 = ref[4] - p[14] * s1
     vd2 = ref[5] - p[15] * s2
@@ -83,22 +84,22 @@ def _backstepping(p, m, t, meas, ref, theta_hat, out):
     g0 = (
         cb0
         + theta_hat[0]
-        - saturate(kind, p[7] * e[0], p[1], p[4])[0]
-        - saturate(kind, p[10] * ve0, p[1], p[4])[0]
+        - saturate_value(kind, p[7] * e[0], p[1], p[4], p[16])
+        - saturate_value(kind, p[10] * ve0, p[1], p[4], p[16])
         + mb0
     )
     g1 = (
         cb1
         + theta_hat[1]
-        - saturate(kind, p[8] * e[1], p[2], p[5])[0]
-        - saturate(kind, p[11] * ve1, p[2], p[5])[0]
+        - saturate_value(kind, p[8] * e[1], p[2], p[5], p[17])
+        - saturate_value(kind, p[11] * ve1, p[2], p[5], p[17])
         + mb1
     )
     g2 = (
         cb2
         + theta_hat[2]
-        - saturate(kind, p[9] * e[2], p[3], p[6])[0]
-        - saturate(kind, p[12] * ve2, p[3], p[6])[0]
+        - saturate_value(kind, p[9] * e[2], p[3], p[6], p[18])
+        - saturate_value(kind, p[12] * ve2, p[3], p[6], p[18])
         + mb2
     )
     out[0] = c * g0 + s * g1
@@ -158,7 +159,11 @@ class Backstepping(Controller):
                 )
 
     def parameters(self) -> np.ndarray:
-        return np.array([float(self.saturation), *self.w, *self.p, *self.kp, *self.kq, *self.k])
+        """[kind, w(3), p(3), kp(3), kq(3), k(3), 1/(p - w)(3)]."""
+        inv_pw = [1.0 / (p - w) for w, p in zip(self.w, self.p, strict=True)]
+        return np.array(
+            [float(self.saturation), *self.w, *self.p, *self.kp, *self.kq, *self.k, *inv_pw]
+        )
 
     def kernel(self):
         return _backstepping

@@ -34,7 +34,8 @@ N_SINE = 2  # sinusoids per channel
 DIST_G = 0
 DIST_D = 3 * N_MONO
 DIST_SINE = 6 * N_MONO  # then per channel, per term: omega, A cos(phase), A sin(phase)
-DIST_SIZE = DIST_SINE + 3 * N_SINE * 3
+DIST_NET = DIST_SINE + 3 * N_SINE * 3  # then Dc - G, the net velocity coefficients
+DIST_SIZE = DIST_NET + 3 * N_MONO
 
 
 @dataclass(frozen=True)
@@ -102,7 +103,8 @@ class DisturbanceModel:
         """The kernels' flat disturbance vector."""
         a, ph = self.sine_amplitude, self.sine_phase
         sine = np.stack([self.sine_omega, a * np.cos(ph), a * np.sin(ph)], axis=-1)
-        return np.concatenate([self.g.ravel(), self.d.ravel(), sine.ravel()])
+        net = self.d - self.g
+        return np.concatenate([self.g.ravel(), self.d.ravel(), sine.ravel(), net.ravel()])
 
     def tau_g(self, nu: np.ndarray) -> np.ndarray:
         """tau_g(nu) (Eq. 36)."""
@@ -137,22 +139,32 @@ NO_DISTURBANCE = DisturbanceModel()
 
 
 @kernel
-def net_disturbance(dist, u, v, r, t):
-    """tau_d(nu, t) - tau_g(nu) (N, N, N m) from the flat disturbance vector."""
+def velocity_disturbance(dist, u, v, r):
+    """The velocity part of tau_d - tau_g (N, N, N m): sum_k (Dc - G)[j, k] phi_k(u, v, r)."""
     phi = (u, v, r, u * u, v * v, r * r, u * v, u * r, v * r, u * u * u, v * v * v, r * r * r)
-    acc = [0.0, 0.0, 0.0]
-    for j in range(3):
-        a = 0.0
-        for k in range(N_MONO):
-            a += (dist[DIST_D + j * N_MONO + k] - dist[DIST_G + j * N_MONO + k]) * phi[k]
-        acc[j] = a
-    # Sinusoid terms are stored as (omega, A cos phase, A sin phase), so that
-    # A sin(omega t + phase) = A cos(phase) sin(omega t) + A sin(phase) cos(omega t)
-    # needs one sine and cosine per distinct frequency (usually one for all).
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    for k in range(N_MONO):
+        a0 += dist[DIST_NET + k] * phi[k]
+        a1 += dist[DIST_NET + N_MONO + k] * phi[k]
+        a2 += dist[DIST_NET + 2 * N_MONO + k] * phi[k]
+    return a0, a1, a2
+
+
+@kernel
+def time_disturbance(dist, t, out):
+    """Write the sinusoids of tau_d at time t (N, N, N m) into out (3,).
+
+    Terms are stored as (omega, A cos phase, A sin phase), so that
+    A sin(omega t + phase) = A cos(phase) sin(omega t) + A sin(phase) cos(omega t)
+    needs one sine and cosine per distinct frequency (usually one for all).
+    """
     last_omega = np.nan
     sw = 0.0
     cw = 1.0
     for j in range(3):
+        acc = 0.0
         for k in range(N_SINE):
             base = DIST_SINE + (j * N_SINE + k) * 3
             ac = dist[base + 1]
@@ -163,5 +175,14 @@ def net_disturbance(dist, u, v, r, t):
                     sw = math.sin(omega * t)
                     cw = math.cos(omega * t)
                     last_omega = omega
-                acc[j] += ac * sw + as_ * cw
-    return acc[0], acc[1], acc[2]
+                acc += ac * sw + as_ * cw
+        out[j] = acc
+
+
+@kernel(_nrt=True)
+def net_disturbance(dist, u, v, r, t):
+    """tau_d(nu, t) - tau_g(nu) (N, N, N m) from the flat disturbance vector."""
+    tp = np.empty(3)
+    time_disturbance(dist, t, tp)
+    a0, a1, a2 = velocity_disturbance(dist, u, v, r)
+    return a0 + tp[0], a1 + tp[1], a2 + tp[2]

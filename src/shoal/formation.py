@@ -12,8 +12,6 @@ with S(r) = [[0, -r, 0], [r, 0, 0], [0, 0, 0]] (S(r)^2 = -r^2 diag(1, 1, 0)).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ._jit import kernel
@@ -23,12 +21,15 @@ __all__ = ["desired_state", "desired_trajectory"]
 
 @kernel
 def desired_state(leader, eps, out):
-    """Write [eta_d, eta_d_dot, eta_d_ddot] (9 values) from the leader's 9-state and eps."""
+    """Write [eta_d, eta_d_dot, eta_d_ddot] (9 values) from the leader state and eps.
+
+    ``leader`` is :func:`shoal.path.leader_state`'s output (its cos and sin of psi_t included).
+    """
     psi = leader[2]
     r = leader[5]
     r_dot = leader[8]
-    c = math.cos(psi)
-    s = math.sin(psi)
+    c = leader[9]
+    s = leader[10]
     ex = eps[0]
     ey = eps[1]
     # R eps
@@ -51,13 +52,13 @@ def desired_state(leader, eps, out):
 
 def desired_trajectory(path, eps, t):
     """eta_d, eta_d_dot, eta_d_ddot (each (len(t), 3)) of a follower with offset ``eps``."""
-    from .path import leader_state
+    from .path import LEADER_SIZE, leader_state
 
     table = path.table()
     eps = np.asarray(eps, dtype=float)
     t = np.atleast_1d(np.asarray(t, dtype=float))
     out = np.empty((t.size, 9))
-    lead = np.empty(9)
+    lead = np.empty(LEADER_SIZE)
     for k, tk in enumerate(t):
         leader_state(table, table.shape[0], path.speed, tk, lead)
         desired_state(lead, eps, out[k])

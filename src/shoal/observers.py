@@ -147,7 +147,7 @@ def _fal_parts(w, beta):
 
 @kernel
 def _eso_derivative(p, m, t, z, meas, tau, dz):
-    # p = [l1, l2, l3, beta, d1, d2, d3, d1^(1-beta), d2^(1-beta), d3^(1-beta)]
+    # p = [l1, l2, l3, beta, d1, d2, d3, d1^(beta-1), d2^(beta-1), d3^(beta-1)]
     l1, l2, l3, beta = p[0], p[1], p[2], p[3]
     c = meas[6]
     s = meas[7]
@@ -162,9 +162,9 @@ def _eso_derivative(p, m, t, z, meas, tau, dz):
         a = abs(e1)
         # fal(e1, beta, d_k) for the three delta_k, sharing |e1|^beta
         big = _fal_parts(e1, beta) if a > min(p[4], min(p[5], p[6])) else 0.0
-        f1 = big if a > p[4] else e1 / p[7]
-        f2 = big if a > p[5] else e1 / p[8]
-        f3 = big if a > p[6] else e1 / p[9]
+        f1 = big if a > p[4] else e1 * p[7]
+        f2 = big if a > p[5] else e1 * p[8]
+        f3 = big if a > p[6] else e1 * p[9]
         dz[j] = z[3 + j] - l1 * f1
         dz[3 + j] = z[6 + j] + g[j] - l2 * f2
         dz[6 + j] = -l3 * f3
@@ -225,7 +225,7 @@ class ESO(Observer):
         return 9
 
     def parameters(self) -> np.ndarray:
-        scale = [d ** (1.0 - self.beta) for d in self.delta]
+        scale = [d ** (self.beta - 1.0) for d in self.delta]
         return np.array([*self.gains, self.beta, *self.delta, *scale])
 
     def kernels(self) -> ObserverKernels:

@@ -27,11 +27,14 @@ import numpy as np
 
 from ._jit import kernel
 
-__all__ = ["Line", "Arc", "Path", "paper_u_path", "straight_line", "circle", "SEG_SIZE"]
+__all__ = [
+    "Line", "Arc", "Path", "paper_u_path", "straight_line", "circle", "SEG_SIZE", "LEADER_SIZE",
+]  # fmt: skip
 
 # Segment row layout for the kernels.
-SEG_S0, SEG_X0, SEG_Y0, SEG_PSI0, SEG_KAPPA, SEG_LENGTH = range(6)
-SEG_SIZE = 6
+SEG_S0, SEG_X0, SEG_Y0, SEG_PSI0, SEG_KAPPA, SEG_LENGTH, SEG_COS0, SEG_SIN0 = range(8)
+SEG_SIZE = 8
+LEADER_SIZE = 11  # eta_t, eta_t_dot, eta_t_ddot, cos psi_t, sin psi_t
 _LINE_KAPPA = 1e-12  # below this |kappa| a segment is evaluated as a line
 
 
@@ -113,13 +116,14 @@ class Path:
         return self.length / self.speed
 
     def table(self) -> np.ndarray:
-        """Segment table for the kernels: rows (s0, x0, y0, psi0, kappa, length)."""
+        """Segment table for the kernels: rows (s0, x0, y0, psi0, kappa, length, cos psi0,
+        sin psi0)."""
         rows = np.empty((len(self.segments), SEG_SIZE))
         x, y, psi = self.start
         s0 = 0.0
         for i, seg in enumerate(self.segments):
             kappa, length = seg.curvature, seg.length
-            rows[i] = (s0, x, y, psi, kappa, length)
+            rows[i] = (s0, x, y, psi, kappa, length, math.cos(psi), math.sin(psi))
             x, y, psi = _segment_pose(x, y, psi, kappa, length)
             s0 += length
         return rows
@@ -128,7 +132,7 @@ class Path:
         """eta_t, eta_t_dot, eta_t_ddot at time(s) t: arrays of shape (..., 3)."""
         table = self.table()
         t_arr = np.atleast_1d(np.asarray(t, dtype=float))
-        out = np.empty((t_arr.size, 9))
+        out = np.empty((t_arr.size, LEADER_SIZE))
         for k, tk in enumerate(t_arr.ravel()):
             leader_state(table, table.shape[0], self.speed, tk, out[k])
         shape = np.shape(t) + (3,)
@@ -149,9 +153,9 @@ def _segment_pose(x, y, psi, kappa, sigma):
 
 @kernel
 def leader_state(table, n_seg, speed, t, out):
-    """Write [eta_t, eta_t_dot, eta_t_ddot] (9 values) of the leader at time t (s).
+    """Write [eta_t, eta_t_dot, eta_t_ddot, cos psi_t, sin psi_t] (11 values) at time t (s).
 
-    ``table`` rows are (s0, x0, y0, psi0, kappa, length); the first ``n_seg``
+    ``table`` rows are (s0, x0, y0, psi0, kappa, length, cos psi0, sin psi0); the first ``n_seg``
     rows are used. The segment holding arc length s = U t is found by a scan
     (paths have few segments); before 0 and past the end the first and last
     segments are extended.
@@ -169,11 +173,11 @@ def leader_state(table, n_seg, speed, t, out):
     cp = math.cos(psi)
     sp = math.sin(psi)
     if abs(kappa) < _LINE_KAPPA:
-        out[0] = x0 + sigma * math.cos(psi0)
-        out[1] = y0 + sigma * math.sin(psi0)
+        out[0] = x0 + sigma * table[k, SEG_COS0]
+        out[1] = y0 + sigma * table[k, SEG_SIN0]
     else:
-        out[0] = x0 + (sp - math.sin(psi0)) / kappa
-        out[1] = y0 - (cp - math.cos(psi0)) / kappa
+        out[0] = x0 + (sp - table[k, SEG_SIN0]) / kappa
+        out[1] = y0 - (cp - table[k, SEG_COS0]) / kappa
     out[2] = psi
     out[3] = speed * cp
     out[4] = speed * sp
@@ -182,6 +186,8 @@ def leader_state(table, n_seg, speed, t, out):
     out[6] = -a * sp
     out[7] = a * cp
     out[8] = 0.0
+    out[9] = cp
+    out[10] = sp
 
 
 def paper_u_path() -> Path:

@@ -75,6 +75,46 @@ def saturate(kind, e, w, p):
     return e, 1.0
 
 
+@kernel
+def saturate_fast(kind, e, w, p, inv_pw):
+    """(S(e), S'(e)) like :func:`saturate`, with inv_pw = 1 / (p - w) precomputed.
+
+    Outside the band the SC function and its slope share one square root:
+    with g = 1 + ((|e| - w) inv_pw)^2, s = +/-(w + (|e| - w) / sqrt(g)) and
+    s' = g^(-3/2).
+    """
+    if kind == 1:
+        a = abs(e)
+        if a <= w:
+            return e, 1.0
+        x = a - w
+        q = x * inv_pw
+        rs = 1.0 / math.sqrt(1.0 + q * q)
+        return math.copysign(w + x * rs, e), rs * rs * rs
+    if kind == 2:
+        if e > p:
+            return p, 0.0
+        if e < -p:
+            return -p, 0.0
+        return e, 1.0
+    return e, 1.0
+
+
+@kernel
+def saturate_value(kind, e, w, p, inv_pw):
+    """S(e) alone (see :func:`saturate_fast`)."""
+    if kind == 1:
+        a = abs(e)
+        if a <= w:
+            return e
+        x = a - w
+        q = x * inv_pw
+        return math.copysign(w + x / math.sqrt(1.0 + q * q), e)
+    if kind == 2:
+        return min(max(e, -p), p)
+    return e
+
+
 def actuator_clip(tau_c: np.ndarray, tau_min: np.ndarray, tau_max: np.ndarray) -> np.ndarray:
     """Eq. 38: tau = min(max(tau_c, tau_min), tau_max), componentwise (N, N, N m)."""
     return np.minimum(np.maximum(tau_c, tau_min), tau_max)

@@ -32,10 +32,16 @@ from numba import prange, types
 
 from ._jit import kernel
 from .controllers import CONTROL_SIGNATURE, Controller, wrap_angle
-from .disturbances import DIST_SIZE, PAPER_DISTURBANCE, DisturbanceModel, net_disturbance
+from .disturbances import (
+    DIST_SIZE,
+    PAPER_DISTURBANCE,
+    DisturbanceModel,
+    time_disturbance,
+    velocity_disturbance,
+)
 from .formation import desired_state
 from .observers import DERIVATIVE_SIGNATURE, ESTIMATE_SIGNATURE, INIT_SIGNATURE, Observer
-from .path import SEG_SIZE, Path, leader_state
+from .path import LEADER_SIZE, SEG_SIZE, Path, leader_state
 from .vessel import (
     MODEL_SIZE,
     CbarReading,
@@ -288,241 +294,267 @@ _KERNEL_SIGNATURE = types.void(
 
 
 @kernel
-def _closed_loop(fns, run, scr, t, xp, xo, dxp, dxo, want_out, out):
-    """State derivative of one run at time t; outputs (N_CHANNELS per vessel) if want_out."""
+def _vessel_rhs(fns, vd, scr, t, xp, xo, dxp, dxo, want_out, out):
+    """State derivative of one vessel at time t; its outputs (N_CHANNELS) if want_out."""
     obs_init, obs_est, obs_der, control = fns
-    m_nom, m_pl, dist, eps, lim, path, n_seg, speed, obs_p, ctrl_p = run
-    lead, ref, meas, th, cout, tau = scr
-    leader_state(path, n_seg, speed, t, lead)
-    n_v = xp.shape[0]
-    for v in range(n_v):
-        m = m_nom[v]
-        mp = m_pl[v]
-        psi = xp[v, 2]
-        u = xp[v, 3]
-        vv = xp[v, 4]
-        r = xp[v, 5]
-        c = math.cos(psi)
-        s = math.sin(psi)
-        meas[0] = xp[v, 0]
-        meas[1] = xp[v, 1]
-        meas[2] = psi
-        meas[3] = c * u - s * vv
-        meas[4] = s * u + c * vv
-        meas[5] = r
-        meas[6] = c
-        meas[7] = s
-        desired_state(lead, eps[v], ref)
-        obs_est(obs_p, m, xo[v], meas, th)
-        control(ctrl_p, m, t, meas, ref, th, cout)
+    m, mp, dist, eps, lim, path, n_seg, speed, obs_p, ctrl_p = vd
+    lead, ref, meas, th, cout, tau, tdist = scr
+    if lead[LEADER_SIZE] != t:
+        # time-only terms, shared by consecutive RK4 stages at the same time
+        leader_state(path, n_seg, speed, t, lead)
+        lead[LEADER_SIZE] = t
+        desired_state(lead, eps, ref)
+        time_disturbance(dist, t, tdist)
+    psi = xp[2]
+    u = xp[3]
+    vv = xp[4]
+    r = xp[5]
+    c = math.cos(psi)
+    s = math.sin(psi)
+    meas[0] = xp[0]
+    meas[1] = xp[1]
+    meas[2] = psi
+    meas[3] = c * u - s * vv
+    meas[4] = s * u + c * vv
+    meas[5] = r
+    meas[6] = c
+    meas[7] = s
+    obs_est(obs_p, m, xo, meas, th)
+    control(ctrl_p, m, t, meas, ref, th, cout)
+    for j in range(3):
+        tau[j] = min(max(cout[j], lim[j]), lim[3 + j])
+    # plant: M_p nu_dot = tau + tau_d - tau_g - C(nu) nu - D nu
+    dd0, dd1, dd2 = velocity_disturbance(dist, u, vv, r)
+    cd0, cd1, cd2 = rigid_body_forces(mp, u, vv, r)
+    a0, a1, a2 = m_inv_mul(
+        mp,
+        tau[0] + dd0 + tdist[0] - cd0,
+        tau[1] + dd1 + tdist[1] - cd1,
+        tau[2] + dd2 + tdist[2] - cd2,
+    )
+    dxp[0] = meas[3]
+    dxp[1] = meas[4]
+    dxp[2] = r
+    dxp[3] = a0
+    dxp[4] = a1
+    dxp[5] = a2
+    obs_der(obs_p, m, t, xo, meas, tau, dxo)
+    if want_out:
         for j in range(3):
-            tc = cout[j]
-            tau[j] = min(max(tc, lim[v, j]), lim[v, 3 + j])
-        # plant: M_p nu_dot = tau + tau_d - tau_g - C(nu) nu - D nu
-        dd0, dd1, dd2 = net_disturbance(dist[v], u, vv, r, t)
-        cd0, cd1, cd2 = rigid_body_forces(mp, u, vv, r)
-        a0, a1, a2 = m_inv_mul(mp, tau[0] + dd0 - cd0, tau[1] + dd1 - cd1, tau[2] + dd2 - cd2)
-        dxp[v, 0] = meas[3]
-        dxp[v, 1] = meas[4]
-        dxp[v, 2] = r
-        dxp[v, 3] = a0
-        dxp[v, 4] = a1
-        dxp[v, 5] = a2
-        obs_der(obs_p, m, t, xo[v], meas, tau, dxo[v])
-        if want_out:
-            o = out[v]
-            for j in range(3):
-                o[0 + j] = xp[v, j]
-                o[3 + j] = xp[v, 3 + j]
-                o[6 + j] = ref[j]
-                o[12 + j] = cout[3 + j]
-                o[15 + j] = cout[j]
-                o[18 + j] = tau[j]
-                o[24 + j] = th[j]
-            o[9] = xp[v, 0] - ref[0]
-            o[10] = xp[v, 1] - ref[1]
-            o[11] = wrap_angle(psi - ref[2])
-            # theta = R tau - Mbar eta_ddot - Cbar(eta_dot) eta_dot,
-            # eta_ddot = R (S(r) nu + nu_dot)
-            b0 = -r * vv + a0
-            b1 = r * u + a1
-            e0 = c * b0 - s * b1
-            e1 = s * b0 + c * b1
-            mb0, mb1, mb2 = mbar_mul(m, c, s, e0, e1, a2)
-            cb0, cb1, cb2 = cbar_mul(m, c, s, meas[3], meas[4], r, meas[3], meas[4], r)
-            o[21] = c * tau[0] - s * tau[1] - mb0 - cb0
-            o[22] = s * tau[0] + c * tau[1] - mb1 - cb1
-            o[23] = tau[2] - mb2 - cb2
+            out[0 + j] = xp[j]
+            out[3 + j] = xp[3 + j]
+            out[6 + j] = ref[j]
+            out[12 + j] = cout[3 + j]
+            out[15 + j] = cout[j]
+            out[18 + j] = tau[j]
+            out[24 + j] = th[j]
+        out[9] = xp[0] - ref[0]
+        out[10] = xp[1] - ref[1]
+        out[11] = wrap_angle(psi - ref[2])
+        # theta = R tau - Mbar eta_ddot - Cbar(eta_dot) eta_dot, eta_ddot = R (S(r) nu + nu_dot)
+        b0 = -r * vv + a0
+        b1 = r * u + a1
+        e0 = c * b0 - s * b1
+        e1 = s * b0 + c * b1
+        mb0, mb1, mb2 = mbar_mul(m, c, s, e0, e1, a2)
+        cb0, cb1, cb2 = cbar_mul(m, c, s, meas[3], meas[4], r, meas[3], meas[4], r)
+        out[21] = c * tau[0] - s * tau[1] - mb0 - cb0
+        out[22] = s * tau[0] + c * tau[1] - mb1 - cb1
+        out[23] = tau[2] - mb2 - cb2
 
 
 @kernel
-def _accumulate(out, acc, lim, t, weight, settings):
-    """Add one sample (time t, quadrature weight) of every vessel to the metric accumulators."""
-    n_v = out.shape[0]
-    form = settings[_S_FORM]
-    after = t >= settings[_S_TRANS]
-    for v in range(n_v):
-        o = out[v]
-        a = acc[v]
-        ex = o[9]
-        ey = o[10]
-        ep = o[11]
-        ve = math.sqrt(o[12] * o[12] + o[13] * o[13] + o[14] * o[14])
-        a[0] += weight * abs(ex)
-        a[1] += weight * abs(ey)
-        a[2] += weight * abs(ep)
-        a[3] += weight * ve
-        a[4] += weight * ex * ex
-        a[5] += weight * ey * ey
-        a[6] += weight * ep * ep
-        a[7] += weight * ve * ve
-        pos = math.sqrt(ex * ex + ey * ey)
-        a[26] += weight * pos
-        if pos > form:
-            a[17] = t
-        for j in range(3):
-            tj = o[18 + j]
-            a[8 + j] = max(a[8 + j], abs(tj))
-            a[11 + j] += weight * abs(tj)
-            tc = o[15 + j]
-            if tc <= lim[v, j] or tc >= lim[v, 3 + j]:
-                a[14 + j] += weight
-            a[22 + j] = max(a[22 + j], abs(tc))
-        d0 = o[24] - o[21]
-        d1 = o[25] - o[22]
-        d2 = o[26] - o[23]
-        est = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        a[18] += weight * est
-        a[19] += weight * est * est
-        if after:
-            a[20] = max(a[20], est)
-            a[21] += weight * est
-            a[28] += weight
-            if est < settings[_S_EST]:
-                a[27] += weight
-        for w in range(n_v):
-            if w != v:
-                dx = out[w, 0] - o[0]
-                dy = out[w, 1] - o[1]
-                a[25] = min(a[25], math.sqrt(dx * dx + dy * dy))
+def _accumulate(o, a, lim, t, weight, settings):
+    """Add one sample (time t, quadrature weight) of a vessel's outputs to its accumulators."""
+    ex = o[9]
+    ey = o[10]
+    ep = o[11]
+    ve = math.sqrt(o[12] * o[12] + o[13] * o[13] + o[14] * o[14])
+    a[0] += weight * abs(ex)
+    a[1] += weight * abs(ey)
+    a[2] += weight * abs(ep)
+    a[3] += weight * ve
+    a[4] += weight * ex * ex
+    a[5] += weight * ey * ey
+    a[6] += weight * ep * ep
+    a[7] += weight * ve * ve
+    pos = math.sqrt(ex * ex + ey * ey)
+    a[26] += weight * pos
+    if pos > settings[_S_FORM]:
+        a[17] = t
+    for j in range(3):
+        tj = o[18 + j]
+        a[8 + j] = max(a[8 + j], abs(tj))
+        a[11 + j] += weight * abs(tj)
+        tc = o[15 + j]
+        if tc <= lim[j] or tc >= lim[3 + j]:
+            a[14 + j] += weight
+        a[22 + j] = max(a[22 + j], abs(tc))
+    d0 = o[24] - o[21]
+    d1 = o[25] - o[22]
+    d2 = o[26] - o[23]
+    est = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    a[18] += weight * est
+    a[19] += weight * est * est
+    if t >= settings[_S_TRANS]:
+        a[20] = max(a[20], est)
+        a[21] += weight * est
+        a[28] += weight
+        if est < settings[_S_EST]:
+            a[27] += weight
 
 
 @kernel
 def _check(xp, xo, out, settings):
-    """Return (status, vessel) for the state after a step: 0 if healthy."""
-    n_v = xp.shape[0]
-    for v in range(n_v):
-        for j in range(6):
-            if not math.isfinite(xp[v, j]):
-                return STATUS_NONFINITE, v
-        for j in range(xo.shape[1]):
-            if not math.isfinite(xo[v, j]):
-                return STATUS_NONFINITE, v
-    for v in range(n_v):
-        if abs(xp[v, 3]) > settings[_S_MAXSPEED] or abs(xp[v, 4]) > settings[_S_MAXSPEED]:
-            return STATUS_RUNAWAY, v
-        if abs(xp[v, 5]) > settings[_S_MAXYAW]:
-            return STATUS_RUNAWAY, v
-        if abs(out[v, 9]) > settings[_S_MAXPOS] or abs(out[v, 10]) > settings[_S_MAXPOS]:
-            return STATUS_RUNAWAY, v
-        for j in range(xo.shape[1]):
-            if abs(xo[v, j]) > settings[_S_MAXOBS]:
-                return STATUS_RUNAWAY, v
-    return STATUS_OK, -1
+    """Status of a vessel's state after a step: 0 healthy, else non-finite or runaway."""
+    for j in range(6):
+        if not math.isfinite(xp[j]):
+            return STATUS_NONFINITE
+    for j in range(xo.shape[0]):
+        if not math.isfinite(xo[j]):
+            return STATUS_NONFINITE
+    if abs(xp[3]) > settings[_S_MAXSPEED] or abs(xp[4]) > settings[_S_MAXSPEED]:
+        return STATUS_RUNAWAY
+    if abs(xp[5]) > settings[_S_MAXYAW]:
+        return STATUS_RUNAWAY
+    if abs(out[9]) > settings[_S_MAXPOS] or abs(out[10]) > settings[_S_MAXPOS]:
+        return STATUS_RUNAWAY
+    for j in range(xo.shape[0]):
+        if abs(xo[j]) > settings[_S_MAXOBS]:
+            return STATUS_RUNAWAY
+    return STATUS_OK
 
 
-@kernel
-def _simulate_run(fns, n_obs, run, x0, settings, records, metrics, fail_row):
-    """Integrate one run; returns its status."""
+@kernel(_nrt=True)
+def _simulate_vessel(fns, n_obs, vd, x0, settings, rec, acc, xy, fail_row):
+    """Integrate one follower over the whole horizon; returns (status, failure step).
+
+    The followers of a run interact only through the shared leader, so each is
+    integrated on its own; ``xy`` keeps its position at every step for the
+    run's inter-vessel distances.
+    """
     obs_init, obs_est, obs_der, control = fns
-    m_nom, m_pl, dist, eps, lim, path, n_seg, speed, obs_p, ctrl_p = run
-    n_v = x0.shape[0]
+    m = vd[0]
+    lim = vd[4]
     dt = settings[_S_DT]
     n_steps = int(settings[_S_NSTEPS])
     rec_every = int(settings[_S_REC])
-    scr = (np.empty(9), np.empty(9), np.empty(8), np.empty(3), np.empty(6), np.empty(3))
+    lead = np.full(LEADER_SIZE + 1, np.nan)  # last slot: time of the cached values
+    scr = (lead, np.empty(9), np.empty(8), np.empty(3), np.empty(6), np.empty(3), np.empty(3))
     meas = scr[2]
     xp = x0.copy()
-    xo = np.zeros((n_v, n_obs))
-    for v in range(n_v):
-        c = math.cos(xp[v, 2])
-        s = math.sin(xp[v, 2])
-        for j in range(3):
-            meas[j] = xp[v, j]
-        meas[3] = c * xp[v, 3] - s * xp[v, 4]
-        meas[4] = s * xp[v, 3] + c * xp[v, 4]
-        meas[5] = xp[v, 5]
-        meas[6] = c
-        meas[7] = s
-        obs_init(obs_p, m_nom[v], meas, xo[v])
-    kp1 = np.empty((n_v, 6))
-    kp2 = np.empty((n_v, 6))
-    kp3 = np.empty((n_v, 6))
-    kp4 = np.empty((n_v, 6))
-    ko1 = np.empty((n_v, n_obs))
-    ko2 = np.empty((n_v, n_obs))
-    ko3 = np.empty((n_v, n_obs))
-    ko4 = np.empty((n_v, n_obs))
-    sp = np.empty((n_v, 6))
-    so = np.empty((n_v, n_obs))
-    out = np.empty((n_v, 27))
-    for v in range(n_v):
-        for k in range(metrics.shape[1]):
-            metrics[v, k] = 0.0
-        metrics[v, 25] = np.inf
-    status = STATUS_OK
-    rec = 0
+    xo = np.zeros(n_obs)
+    c = math.cos(xp[2])
+    s = math.sin(xp[2])
+    for j in range(3):
+        meas[j] = xp[j]
+    meas[3] = c * xp[3] - s * xp[4]
+    meas[4] = s * xp[3] + c * xp[4]
+    meas[5] = xp[5]
+    meas[6] = c
+    meas[7] = s
+    obs_init(vd[8], m, meas, xo)
+    kp1 = np.empty(6)
+    kp2 = np.empty(6)
+    kp3 = np.empty(6)
+    kp4 = np.empty(6)
+    ko1 = np.empty(n_obs)
+    ko2 = np.empty(n_obs)
+    ko3 = np.empty(n_obs)
+    ko4 = np.empty(n_obs)
+    sp = np.empty(6)
+    so = np.empty(n_obs)
+    out = np.empty(N_CHANNELS)
+    for k in range(acc.shape[0]):
+        acc[k] = 0.0
+    h2 = 0.5 * dt
+    h6 = dt / 6.0
+    r_i = 0
     for n in range(n_steps + 1):
         t = n * dt
-        _closed_loop(fns, run, scr, t, xp, xo, kp1, ko1, True, out)
-        code, bad = _check(xp, xo, out, settings)
+        _vessel_rhs(fns, vd, scr, t, xp, xo, kp1, ko1, True, out)
+        code = _check(xp, xo, out, settings)
         if code != STATUS_OK:
-            status = code
             fail_row[0] = t
-            fail_row[1] = bad
             for j in range(6):
-                fail_row[2 + j] = xp[bad, j]
+                fail_row[2 + j] = xp[j]
             fail_row[8] = code
-            break
-        weight = dt if (0 < n < n_steps) else 0.5 * dt
-        _accumulate(out, metrics, lim, t, weight, settings)
+            return code, n
+        xy[n, 0] = xp[0]
+        xy[n, 1] = xp[1]
+        weight = dt if (0 < n < n_steps) else h2
+        _accumulate(out, acc, lim, t, weight, settings)
         if rec_every > 0 and n % rec_every == 0:
-            records[rec] = out
-            rec += 1
+            for k in range(N_CHANNELS):
+                rec[r_i, k] = out[k]
+            r_i += 1
         if n == n_steps:
             break
-        h2 = 0.5 * dt
-        for v in range(n_v):
-            for j in range(6):
-                sp[v, j] = xp[v, j] + h2 * kp1[v, j]
-            for j in range(n_obs):
-                so[v, j] = xo[v, j] + h2 * ko1[v, j]
-        _closed_loop(fns, run, scr, t + h2, sp, so, kp2, ko2, False, out)
-        for v in range(n_v):
-            for j in range(6):
-                sp[v, j] = xp[v, j] + h2 * kp2[v, j]
-            for j in range(n_obs):
-                so[v, j] = xo[v, j] + h2 * ko2[v, j]
-        _closed_loop(fns, run, scr, t + h2, sp, so, kp3, ko3, False, out)
-        for v in range(n_v):
-            for j in range(6):
-                sp[v, j] = xp[v, j] + dt * kp3[v, j]
-            for j in range(n_obs):
-                so[v, j] = xo[v, j] + dt * ko3[v, j]
-        _closed_loop(fns, run, scr, t + dt, sp, so, kp4, ko4, False, out)
-        h6 = dt / 6.0
-        for v in range(n_v):
-            for j in range(6):
-                xp[v, j] += h6 * (kp1[v, j] + 2.0 * (kp2[v, j] + kp3[v, j]) + kp4[v, j])
-            for j in range(n_obs):
-                xo[v, j] += h6 * (ko1[v, j] + 2.0 * (ko2[v, j] + ko3[v, j]) + ko4[v, j])
+        for j in range(6):
+            sp[j] = xp[j] + h2 * kp1[j]
+        for j in range(n_obs):
+            so[j] = xo[j] + h2 * ko1[j]
+        _vessel_rhs(fns, vd, scr, t + h2, sp, so, kp2, ko2, False, out)
+        for j in range(6):
+            sp[j] = xp[j] + h2 * kp2[j]
+        for j in range(n_obs):
+            so[j] = xo[j] + h2 * ko2[j]
+        _vessel_rhs(fns, vd, scr, t + h2, sp, so, kp3, ko3, False, out)
+        for j in range(6):
+            sp[j] = xp[j] + dt * kp3[j]
+        for j in range(n_obs):
+            so[j] = xo[j] + dt * ko3[j]
+        _vessel_rhs(fns, vd, scr, t + dt, sp, so, kp4, ko4, False, out)
+        for j in range(6):
+            xp[j] += h6 * (kp1[j] + 2.0 * (kp2[j] + kp3[j]) + kp4[j])
+        for j in range(n_obs):
+            xo[j] += h6 * (ko1[j] + 2.0 * (ko2[j] + ko3[j]) + ko4[j])
+    return STATUS_OK, n_steps + 1
+
+
+@kernel(_nrt=True)
+def _simulate_run(fns, n_obs, run, x0, settings, records, metrics, fail_row):
+    """Integrate every follower of one run; returns the run's status."""
+    m_nom, m_pl, dist, eps, lim, path, n_seg, speed, obs_p, ctrl_p = run
+    n_v = x0.shape[0]
+    n_steps = int(settings[_S_NSTEPS])
+    rec_every = int(settings[_S_REC])
+    xy = np.empty((n_v, n_steps + 1, 2))
+    status = STATUS_OK
+    first_bad = n_steps + 1
+    tmp_fail = np.empty(9)
+    for v in range(n_v):
+        vd = (m_nom[v], m_pl[v], dist[v], eps[v], lim[v], path, n_seg, speed, obs_p, ctrl_p)
+        code, n_bad = _simulate_vessel(
+            fns, n_obs, vd, x0[v], settings, records[:, v, :], metrics[v], xy[v], tmp_fail
+        )
+        if code != STATUS_OK and n_bad < first_bad:
+            status = code
+            first_bad = n_bad
+            for k in range(9):
+                fail_row[k] = tmp_fail[k]
+            fail_row[1] = v
     if status != STATUS_OK:
-        for k in range(rec, records.shape[0]):
+        first_rec = (first_bad + rec_every - 1) // rec_every if rec_every > 0 else 0
+        for k in range(first_rec, records.shape[0]):
             records[k] = np.nan
+        return status
+    for v in range(n_v):
+        metrics[v, 25] = np.inf
+    for n in range(n_steps + 1):
+        for v in range(n_v):
+            for w in range(v + 1, n_v):
+                dx = xy[w, n, 0] - xy[v, n, 0]
+                dy = xy[w, n, 1] - xy[v, n, 1]
+                d = math.sqrt(dx * dx + dy * dy)
+                if d < metrics[v, 25]:
+                    metrics[v, 25] = d
+                if d < metrics[w, 25]:
+                    metrics[w, 25] = d
     return status
 
 
-@kernel(_KERNEL_SIGNATURE, parallel=True)
+@kernel(_KERNEL_SIGNATURE, parallel=True, _nrt=True)
 def _simulate_batch(
     obs_init, obs_est, obs_der, control, n_obs, model_nom, model_plant, dist, x0, eps,
     limits, paths, n_seg, speed, obs_p, ctrl_p, settings, records, metrics, status, fail,
