@@ -141,9 +141,12 @@ def main() -> None:
     out = [json.loads(subprocess.check_output([sys.executable, "-c", CHILD], text=True))
            for _ in range(2)]  # fmt: skip
     figures["fresh_process"] = out
-    print("fresh process, import + first paper run (4 schemes): "
-          + "; ".join(f"import {o['import_s']:.1f} s, run {o['first_run_s']:.2f} s, "
-                      f"cache hits {o['cache_hits']}, misses {o['cache_misses']}" for o in out))  # fmt: skip
+    parts = [
+        f"import {o['import_s']:.1f} s, run {o['first_run_s']:.2f} s, "
+        f"cache hits {o['cache_hits']}, misses {o['cache_misses']}"
+        for o in out
+    ]
+    print("fresh process, import + first paper run (4 schemes): " + "; ".join(parts))
     if args.json:
         args.json.write_text(json.dumps(figures, indent=1))
 

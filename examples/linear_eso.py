@@ -3,7 +3,7 @@
 This file shows the observer interface of :mod:`shoal.observers` used from
 user code: nothing in shoal is edited, the observer is a frozen dataclass
 subclass of :class:`shoal.Observer` whose three kernels are plain
-``@numba.njit(cache=True)`` functions.
+``@shoal.kernel`` functions.
 
 Model and observer
 ------------------
@@ -53,7 +53,6 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 import shoal
@@ -65,7 +64,7 @@ from shoal.vessel import cbar_mul, mbar_inv_mul, mbar_mul
 # ---------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
+@shoal.kernel
 def leso_init(p, model, meas, z):
     """z1(0) = eta(0), z2(0) = z3(0) = 0."""
     for j in range(3):
@@ -74,7 +73,7 @@ def leso_init(p, model, meas, z):
         z[6 + j] = 0.0
 
 
-@numba.njit(cache=True)
+@shoal.kernel
 def leso_estimate(p, model, z, meas, theta_hat):
     """theta_hat = -Mbar(psi) z3 (N, N, N m)."""
     a0, a1, a2 = mbar_mul(model, meas[6], meas[7], z[6], z[7], z[8])
@@ -83,7 +82,7 @@ def leso_estimate(p, model, z, meas, theta_hat):
     theta_hat[2] = -a2
 
 
-@numba.njit(cache=True)
+@shoal.kernel
 def leso_derivative(p, model, t, z, meas, tau, dz):
     """dz/dt of the LESO (see the module docstring)."""
     l1 = p[0]

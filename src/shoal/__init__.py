@@ -24,6 +24,7 @@ from numba.core.errors import NumbaExperimentalFeatureWarning as _NumbaExperimen
 # values, a Numba feature still labelled experimental; the warning is noise here.
 _warnings.filterwarnings("ignore", category=_NumbaExperimental)
 
+from ._jit import kernel  # noqa: E402
 from .controllers import Backstepping, Controller  # noqa: E402
 from .disturbances import NO_DISTURBANCE, PAPER_DISTURBANCE, DisturbanceModel  # noqa: E402
 from .metrics import metrics_table, table3  # noqa: E402
@@ -57,6 +58,7 @@ __all__ = [
     "Controller", "DisturbanceModel", "DivergenceCriteria", "ESO", "EsoGains", "HGO", "Line",
     "NO_DISTURBANCE", "NoObserver", "Observer", "ObserverKernels", "PAPER_DISTURBANCE", "Path",
     "Run", "SaturationKind", "Scenario", "Scheme", "SimulationDiverged", "SimulationOptions",
-    "Vessel", "VesselParameters", "circle", "metrics_table", "paper_scenario", "paper_u_path",
+    "Vessel", "VesselParameters", "circle", "kernel", "metrics_table", "paper_scenario",
+    "paper_u_path",
     "run_scenario", "simulate", "straight_line", "table3", "to_dataset", "write_results",
 ]  # fmt: skip

@@ -13,6 +13,8 @@ eta_d_ddot] (9,), ``theta_hat`` (3,) the observer's estimate; it writes
 ``out`` = [tau_c (3,), v_e (3,)]: the commanded force (N, N, N m) and the
 velocity error it regulates (m/s, m/s, rad/s; a controller without one writes
 eta_dot - eta_d_dot). The plant then applies the actuator clip of Eq. 38.
+Compile it with ``@shoal.kernel`` (see :mod:`shoal.observers`) and set
+``n_parameters`` to the length it reads.
 """
 
 from __future__ import annotations
@@ -39,6 +41,8 @@ class Controller(abc.ABC):
     """Base of every controller: ``parameters()`` and ``kernel()``."""
 
     name: str = "controller"
+    n_parameters: int | None = None
+    """Length of ``parameters()`` the kernel expects (checked by the engine), or None."""
 
     @abc.abstractmethod
     def parameters(self) -> np.ndarray:
@@ -138,6 +142,7 @@ class Backstepping(Controller):
     w: tuple[float, float, float] = (0.59, 0.59, 0.59)
     p: tuple[float, float, float] = (0.6, 0.6, 0.6)
     name: str = "backstepping"
+    n_parameters = 19
 
     def __post_init__(self) -> None:
         for field in ("kp", "kq", "k", "w", "p"):

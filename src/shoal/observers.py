@@ -16,9 +16,12 @@ arrays 1-D contiguous float64, results written into the last argument::
 
 ``p`` is the observer's parameter vector, ``model`` the nominal model vector
 (:func:`shoal.vessel.model_vector`), ``meas`` = [eta, eta_dot, cos psi, sin psi] (8,), ``tau``
-the applied force (3,), ``t`` the time (s). Compile them with
-``@numba.njit(cache=True)``; the engine adds the signatures
+the applied force (3,), ``t`` the time (s). Compile them with ``@shoal.kernel``
+(``numba.njit`` with disk caching, the NumPy error model and no reference
+counting: the functions must not allocate); the engine adds the signatures
 :data:`INIT_SIGNATURE`, :data:`ESTIMATE_SIGNATURE`, :data:`DERIVATIVE_SIGNATURE`.
+Set ``n_parameters`` to the length your kernels read, so that the engine can
+check it (the kernels run without bounds checks).
 See ``examples/linear_eso.py`` for an observer written outside shoal.
 """
 
@@ -74,6 +77,8 @@ class Observer(abc.ABC):
     """Base of every observer: ``n_states``, ``parameters()`` and ``kernels()``."""
 
     name: str = "observer"
+    n_parameters: int | None = None
+    """Length of ``parameters()`` the kernels expect (checked by the engine), or None."""
 
     @property
     @abc.abstractmethod
@@ -220,6 +225,8 @@ class ESO(Observer):
         """ESO with the gains printed in Eq. 40 (0.9, 3, 8.9), beta 0.5, delta 0.1."""
         return cls(PRINTED_ESO_GAINS, 0.5, (0.1, 0.1, 0.1))
 
+    n_parameters = 10
+
     @property
     def n_states(self) -> int:
         return 9
@@ -314,6 +321,8 @@ class HGO(Observer):
         if not (self.gain > 0 and math.isfinite(self.gain)):
             raise ValueError(f"HGO gain Y must be a positive number (1/s), got {self.gain}")
 
+    n_parameters = 1
+
     @property
     def n_states(self) -> int:
         return 3
@@ -358,6 +367,8 @@ class NoObserver(Observer):
     """theta_hat = 0: the controller runs without disturbance compensation."""
 
     name: str = "none"
+
+    n_parameters = 1
 
     @property
     def n_states(self) -> int:

@@ -37,17 +37,25 @@ class SaturationKind(enum.IntEnum):
 
 
 @kernel
+def _root(q):
+    """sqrt(1 + q^2) for q >= 0, without overflow of q^2 for huge q."""
+    if q < 1e150:
+        return math.sqrt(1.0 + q * q)
+    return q
+
+
+@kernel
 def sc(e, w, p):
-    """Generalized SC function s(e) of Eq. 12 (units of e), 0 < w < p."""
-    if e > w:
-        x = e - w
-        q = x / (p - w)
-        return w + x / math.sqrt(1.0 + q * q)
-    if e < -w:
-        x = e + w
-        q = x / (p - w)
-        return -w + x / math.sqrt(1.0 + q * q)
-    return e
+    """Generalized SC function s(e) of Eq. 12 (units of e), 0 < w < p.
+
+    Written as w + (p - w) q / sqrt(1 + q^2) with q = (|e| - w) / (p - w), which
+    equals Eq. 12 and stays monotone and at most p over all finite floats.
+    """
+    a = abs(e)
+    if a <= w:
+        return e
+    q = (a - w) / (p - w)
+    return math.copysign(min(w + (p - w) * (q / _root(q)), p), e)
 
 
 @kernel
@@ -57,8 +65,8 @@ def sc_prime(e, w, p):
     if a <= w:
         return 1.0
     q = (a - w) / (p - w)
-    g = 1.0 + q * q
-    return 1.0 / (g * math.sqrt(g))
+    rs = 1.0 / _root(q)
+    return rs * rs * rs
 
 
 @kernel
@@ -87,10 +95,9 @@ def saturate_fast(kind, e, w, p, inv_pw):
         a = abs(e)
         if a <= w:
             return e, 1.0
-        x = a - w
-        q = x * inv_pw
-        rs = 1.0 / math.sqrt(1.0 + q * q)
-        return math.copysign(w + x * rs, e), rs * rs * rs
+        q = (a - w) * inv_pw
+        rs = 1.0 / _root(q)
+        return math.copysign(min(w + (p - w) * (q * rs), p), e), rs * rs * rs
     if kind == 2:
         if e > p:
             return p, 0.0
@@ -107,9 +114,8 @@ def saturate_value(kind, e, w, p, inv_pw):
         a = abs(e)
         if a <= w:
             return e
-        x = a - w
-        q = x * inv_pw
-        return math.copysign(w + x / math.sqrt(1.0 + q * q), e)
+        q = (a - w) * inv_pw
+        return math.copysign(min(w + (p - w) * (q / _root(q)), p), e)
     if kind == 2:
         return min(max(e, -p), p)
     return e

@@ -396,12 +396,15 @@ def _accumulate(o, a, lim, t, weight, settings):
     est = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
     a[18] += weight * est
     a[19] += weight * est * est
-    if t >= settings[_S_TRANS]:
+    trans = settings[_S_TRANS]
+    if t >= trans:
+        # trapezoid over [transient, T]: the first sample in it has half weight
+        wa = 0.5 * settings[_S_DT] if t - settings[_S_DT] < trans else weight
         a[20] = max(a[20], est)
-        a[21] += weight * est
-        a[28] += weight
+        a[21] += wa * est
+        a[28] += wa
         if est < settings[_S_EST]:
-            a[27] += weight
+            a[27] += wa
 
 
 @kernel
@@ -630,6 +633,12 @@ class BatchResult:
 
 
 def _kernel_args(observer: Observer, controller: Controller):
+    for part, n in ((observer, observer.n_parameters), (controller, controller.n_parameters)):
+        got = len(part.parameters())
+        if n is not None and got != n:
+            raise ValueError(
+                f"{type(part).__name__}.parameters() has {got} values, its kernels read {n}"
+            )
     ok = observer.kernels()
     fns = (ok.init, ok.estimate, ok.derivative, controller.kernel())
     sigs = (INIT_SIGNATURE, ESTIMATE_SIGNATURE, DERIVATIVE_SIGNATURE, CONTROL_SIGNATURE)
@@ -688,8 +697,16 @@ def simulate(runs: Run | Sequence[Run], options: SimulationOptions | None = None
             g_status = np.zeros(len(grp), dtype=np.int64)
             g_fail = np.full((len(grp), 9), np.nan)
             t0 = _time.perf_counter()
-            _simulate_batch(*fns, first.observer.n_states, *packed, settings, g_rec, g_acc,
-                            g_status, g_fail)  # fmt: skip
+            try:
+                _simulate_batch(*fns, first.observer.n_states, *packed, settings, g_rec, g_acc,
+                                g_status, g_fail)  # fmt: skip
+            except SystemError as exc:  # an exception raised inside a compiled plugin
+                raise RuntimeError(
+                    f"the kernels of {type(first.observer).__name__}/"
+                    f"{type(first.controller).__name__} raised inside the engine ({exc}); "
+                    "compile observer and controller kernels with @shoal.kernel, whose NumPy "
+                    "error model turns a division by zero into inf/nan (reported as divergence)"
+                ) from exc
             wall += _time.perf_counter() - t0
             for k, i in enumerate(idx):
                 records[i, :, : first.n_vessels] = g_rec[k]

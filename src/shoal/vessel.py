@@ -52,6 +52,15 @@ __all__ = [
     "earth_coriolis_matrix",
     "earth_mass_matrix_dot",
     "MODEL_SIZE",
+    # compiled helpers for observers and controllers (scalars in, tuples out)
+    "rotate",
+    "rotate_back",
+    "mbar_mul",
+    "mbar_inv_mul",
+    "cbar_mul",
+    "mbar_dot_mul",
+    "rigid_body_forces",
+    "m_inv_mul",
 ]
 
 
