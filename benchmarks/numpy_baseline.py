@@ -32,7 +32,7 @@ import numpy as np
 
 #: Default actuator limits (tau_u [N], tau_v [N], tau_r [N m]); Table 2 of the paper is
 #: lost, see READING.md item 10.
-TAU_MAX = (5.0, 5.0, 2.5)
+TAU_MAX = (10.0, 10.0, 5.0)
 
 #: Table 1 of the paper (nominal model coefficients).
 TABLE1 = {

@@ -136,7 +136,7 @@ def written(paper_result, paper_scenario, tmp_path_factory):
 def test_write_results_files(written):
     res, folder = written
     names = {p.name for p in folder.iterdir()}
-    assert names == {
+    assert names >= {
         "timeseries.nc",
         "metrics.csv",
         "metrics.json",

@@ -155,7 +155,7 @@ def test_sc_monotone_for_huge_arguments():
     values = [sc(e, w, p) for e in (10.0, 1e10, 1e100, 1e160, 1e300)]
     assert all(a <= b for a, b in zip(values, values[1:], strict=False))
     assert sc(1e300, w, p) > w + 0.5 * (p - w)
-    # the controller's fast variant has the same q*q
+    # and the controller's fast variant
     assert saturate_value(1, 1e300, w, p, 1.0 / (p - w)) > w + 0.5 * (p - w)
 
 

@@ -1,14 +1,22 @@
 """The ``shoal`` command line.
 
-``shoal run`` runs the paper's scenario (Fu et al. 2021, Section 4): the four
-schemes, Table 3 beside the paper's, the checks of the paper's claims, and the
-results written to a folder. Exit codes: 0 done, 1 a run diverged or failed,
-2 bad input.
+Commands (``shoal COMMAND --help`` for each):
+
+* ``shoal run [FILE]``: run a scenario file (default: the paper's,
+  ``scenarios/paper.toml``) and write a results folder; for the paper's four
+  schemes, Table 3 beside the paper's, the checks of the paper's claims and
+  the summary of the three baseline readings;
+* ``shoal validate FILE``, ``shoal show FILE``, ``shoal scenarios``;
+* ``shoal plot RESULTS``, ``shoal report RESULTS``, ``shoal animate RESULTS``.
+
+FILE is a path or the name of a bundled scenario (``shoal scenarios``).
+Exit codes: 0 done, 1 a run diverged or failed, 2 bad input.
 """
 
 from __future__ import annotations
 
-import math
+import hashlib
+import json
 import time
 from pathlib import Path
 from typing import Annotated
@@ -16,6 +24,7 @@ from typing import Annotated
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 app = typer.Typer(
@@ -24,6 +33,8 @@ app = typer.Typer(
     add_completion=False,
 )
 console = Console(width=None if Console().is_terminal else 200)
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 
 def _floats(text: str, n: int, name: str) -> tuple[float, ...]:
@@ -43,83 +54,407 @@ def main() -> None:
     """shoal: simulate, compare and tune formation controllers for fleets of USVs."""
 
 
-@app.command()
-def run(
-    output: Annotated[Path, typer.Option(help="Results folder (replaced if present).")] = Path(
-        "shoal-results/paper"
-    ),
-    baseline: Annotated[
-        str,
-        typer.Option(help="Baseline reading for ESO/HGO/none: literal, hard-clip, observer-only."),
-    ] = "literal",
-    eso_gains: Annotated[
-        str,
-        typer.Option(help="ESO gains: 'bandwidth', 'printed' (0.9,3,8.9) or 'l1,l2,l3'."),
-    ] = "bandwidth",
-    eso_bandwidth: Annotated[float, typer.Option(help="w0 of the bandwidth gains (rad/s).")] = 3.0,
-    tau_max: Annotated[
-        str, typer.Option(help="Actuator limits 'tau_u,tau_v,tau_r' (N, N, N m).")
-    ] = "10,10,5",
-    hgo_gain: Annotated[float, typer.Option(help="HGO gain Y (1/s).")] = 3.0,
-    plant_scale: Annotated[float, typer.Option(help="Plant = scale x Table 1.")] = 1.05,
-    cbar: Annotated[str, typer.Option(help="Cbar reading: kinematic or full.")] = "kinematic",
-    dt: Annotated[float, typer.Option(help="RK4 step (s).")] = 0.01,
-    t_end: Annotated[float, typer.Option(help="Final time (s).")] = 100 * math.pi,
-    record_interval: Annotated[float, typer.Option(help="Record every (s); 0: none.")] = 0.05,
-    all_readings: Annotated[
-        bool, typer.Option(help="Also run and summarize all three baseline readings.")
-    ] = True,
-    threads: Annotated[int | None, typer.Option(help="Worker threads (default all).")] = None,
-) -> None:
-    """Run the paper's scenario: four schemes, Table 3 beside the paper's, claim checks."""
-    from .metrics import metrics_table, table3
-    from .output import write_results
-    from .scenarios import BaselineReading, paper_scenario, run_scenario
-    from .simulation import SimulationOptions
+def _bad_input(message: str) -> typer.Exit:
+    console.print(f"[red]bad input:[/red] {escape(message)}")
+    return typer.Exit(EXIT_BAD_INPUT)
+
+
+def _load_spec(file: str | None, overrides: dict | None = None):
+    """(spec, scenario, path) of a scenario file or bundled name; exit 2 on bad input."""
+    from .scenario_files import ScenarioFileError, find_scenario, read_spec, resolve
 
     try:
-        named = eso_gains in ("bandwidth", "printed")
-        gains = eso_gains if named else _floats(eso_gains, 3, "--eso-gains")
-        options = SimulationOptions(
-            dt=dt, t_end=t_end, record_interval=record_interval, threads=threads
-        )
-        readings = [BaselineReading(baseline)]
-        scenario = paper_scenario(
-            baseline=readings[0],
-            eso_gains=gains,
-            eso_bandwidth=eso_bandwidth,
-            tau_max=_floats(tau_max, 3, "--tau-max"),
-            hgo_gain=hgo_gain,
-            plant_scale=plant_scale,
-            cbar=cbar,
-            options=options,
-        )
-    except (ValueError, KeyError, typer.BadParameter) as exc:
-        console.print(f"[red]bad input:[/red] {exc}")
-        raise typer.Exit(2) from None
+        path = find_scenario(file if file is not None else "paper")
+        spec = read_spec(path, overrides=overrides)
+        scenario = resolve(spec, str(path))
+    except ScenarioFileError as exc:
+        console.print(f"[red]bad input:[/red] {escape(str(exc))}")
+        if overrides:
+            console.print(
+                "(command-line options set: "
+                + escape(", ".join(f"{k} = {v!r}" for k, v in overrides.items() if v is not None))
+                + ")"
+            )
+        raise typer.Exit(EXIT_BAD_INPUT) from None
+    return spec, scenario, path
 
+
+def _cache_warm() -> bool:
+    from ._jit import cache_dir
+
+    try:
+        return any(cache_dir().glob("*/simulation.*.nbi"))
+    except OSError:  # pragma: no cover
+        return False
+
+
+def _simulate(runs, options, what: str):
+    """simulate() in chunks, with a Rich progress bar once the batch takes over a second."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    from .progress import simulate_chunked
+
+    if not _cache_warm():
+        console.print("compiling the engine (first run after an install or an edit, ~20 s) ...")
+    start = time.perf_counter()
+    state = {"progress": None, "task": None}
+
+    def on_chunk(done: int, total: int) -> None:
+        elapsed = time.perf_counter() - start
+        prog = state["progress"]
+        if prog is None and done < total and (elapsed > 1.0 or elapsed / done * total > 1.0):
+            prog = Progress(
+                TextColumn("{task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("runs"),
+                TimeElapsedColumn(),
+                TimeRemainingColumn(),
+                console=console,
+            )
+            prog.start()
+            state["progress"] = prog
+            state["task"] = prog.add_task(what, total=total, completed=done)
+        elif prog is not None:
+            prog.update(state["task"], completed=done)
+
+    try:
+        return simulate_chunked(runs, options, on_chunk)
+    finally:
+        if state["progress"] is not None:
+            state["progress"].stop()
+
+
+def _is_paper_set(scenario) -> bool:
+    from .observers import ESO, HGO, NoObserver
+
+    kinds = {s.name: type(s.observer) for s in scenario.schemes}
+    return kinds == {"SC-ESO": ESO, "ESO": ESO, "HGO": HGO, "none": NoObserver}
+
+
+@app.command()
+def run(
+    file: Annotated[
+        str | None,
+        typer.Argument(
+            help="Scenario file, or the name of a bundled scenario (default: paper).",
+            show_default=False,
+        ),
+    ] = None,
+    output: Annotated[
+        Path | None,
+        typer.Option(help="Results folder (replaced if present) (default: shoal-results/NAME)."),
+    ] = None,
+    baseline: Annotated[
+        str | None,
+        typer.Option(help="Baseline reading for ESO/HGO/none: literal, hard-clip, observer-only."),
+    ] = None,
+    eso_gains: Annotated[
+        str | None,
+        typer.Option(help="ESO gains: 'bandwidth', 'printed' (0.9,3,8.9) or 'l1,l2,l3'."),
+    ] = None,
+    eso_bandwidth: Annotated[
+        float | None, typer.Option(help="w0 of the bandwidth gains (rad/s) (paper: 3).")
+    ] = None,
+    tau_max: Annotated[
+        str | None,
+        typer.Option(help="Actuator limits 'tau_u,tau_v,tau_r' (N, N, N m), every vessel."),
+    ] = None,
+    hgo_gain: Annotated[float | None, typer.Option(help="HGO gain Y (1/s) (paper: 3).")] = None,
+    plant_scale: Annotated[
+        float | None, typer.Option(help="Plant = scale x nominal, every vessel (paper: 1.05).")
+    ] = None,
+    cbar: Annotated[str | None, typer.Option(help="Cbar reading: kinematic or full.")] = None,
+    dt: Annotated[float | None, typer.Option(help="RK4 step (s) (paper: 0.01).")] = None,
+    t_end: Annotated[float | None, typer.Option(help="Final time (s) (paper: 100 pi).")] = None,
+    record_interval: Annotated[
+        float | None, typer.Option(help="Record every (s); 0: none (paper: 0.05).")
+    ] = None,
+    all_readings: Annotated[
+        bool,
+        typer.Option(help="Also run and summarize all three baseline readings (paper schemes)."),
+    ] = True,
+    threads: Annotated[int | None, typer.Option(help="Worker threads (default all).")] = None,
+    plot: Annotated[bool, typer.Option(help="Also write the figures (shoal plot).")] = False,
+    report: Annotated[bool, typer.Option(help="Also write report.html (shoal report).")] = False,
+) -> None:
+    """Run a scenario file: every scheme, metrics, Table 3 and claim checks, a results folder.
+
+    Without FILE it runs the paper's scenario (scenarios/paper.toml). The options
+    override the file's values.
+    """
+    from dataclasses import replace
+
+    from .metrics import metrics_table, table3
+    from .output import write_results
+    from .scenario_files import dump_spec
+
+    t_load = time.perf_counter()
+    overrides = {}
+    try:
+        if baseline is not None:
+            overrides["baseline"] = baseline
+        if eso_gains is not None:
+            named = eso_gains in ("bandwidth", "printed")
+            overrides["eso.gains"] = (
+                eso_gains if named else list(_floats(eso_gains, 3, "--eso-gains"))
+            )
+        if eso_bandwidth is not None:
+            overrides["eso.bandwidth"] = eso_bandwidth
+        if tau_max is not None:
+            overrides["fleet.tau_max"] = list(_floats(tau_max, 3, "--tau-max"))
+            overrides["vessels.*.tau_max"] = None
+        if hgo_gain is not None:
+            overrides["hgo.gain"] = hgo_gain
+        if plant_scale is not None:
+            overrides["fleet.plant_scale"] = plant_scale
+            for key in ("fleet.plant", "vessels.*.plant", "vessels.*.plant_scale"):
+                overrides[key] = None
+        if cbar is not None:
+            overrides["cbar"] = cbar
+        for key, value in (("dt", dt), ("t_end", t_end), ("record_interval", record_interval)):
+            if value is not None:
+                overrides[f"simulation.{key}"] = value
+        if threads is not None and threads < 1:
+            raise typer.BadParameter(f"--threads must be >= 1, got {threads}")
+    except typer.BadParameter as exc:
+        raise _bad_input(str(exc)) from None
+    spec, scenario, path = _load_spec(file, overrides)
+    options = replace(scenario.options, threads=threads)
+    scenario = replace(scenario, options=options)
+    t_load = time.perf_counter() - t_load
+
+    console.print(
+        f"scenario [bold]{escape(scenario.name)}[/bold] ({escape(str(path))}): "
+        f"{len(scenario.schemes)} schemes x {len(scenario.vessels)} vessels, "
+        f"{options.n_steps} RK4 steps of {options.dt:g} s"
+    )
     t0 = time.perf_counter()
-    result = run_scenario(scenario)
+    try:
+        result = _simulate(scenario.runs(), options, "simulating")
+    except Exception as exc:  # a failure inside the engine
+        console.print(f"[red]FAILED[/red]: {escape(type(exc).__name__)}: {escape(str(exc))}")
+        raise typer.Exit(EXIT_FAILED) from None
+    t_sim = time.perf_counter() - t0
     console.print(
         f"simulated {len(result.runs)} schemes x {len(scenario.vessels)} vessels, "
         f"{options.n_steps} RK4 steps each, in {result.wall_time:.2f} s "
-        f"(wall {time.perf_counter() - t0:.2f} s incl. any compilation)"
+        f"(wall {t_sim:.2f} s incl. any compilation)"
     )
     for i in np.flatnonzero(result.diverged):
-        console.print(f"[red]DIVERGED[/red] {result.failure_message(i)}")
+        console.print(f"[red]DIVERGED[/red] {escape(result.failure_message(i))}")
 
-    t3 = table3(result)
-    _print_table3(t3, readings[0].value)
+    paper_set = _is_paper_set(scenario)
     mt = metrics_table(result)
+    if paper_set:
+        _print_table3(table3(result), spec.baseline)
     _print_checks(mt, result)
 
-    if all_readings:
-        _print_readings(scenario, baseline, options)
+    t_read = 0.0
+    if all_readings and paper_set:
+        t1 = time.perf_counter()
+        _print_readings(scenario, spec.baseline, options)
+        t_read = time.perf_counter() - t1
 
-    folder = write_results(result, output, scenario, extra={"command": "shoal run"})
-    console.print(f"results written to [bold]{folder}[/bold]")
+    text = Path(path).read_bytes()
+    extra = {
+        "command": "shoal run",
+        "scenario_file": str(path),
+        "scenario_file_sha256": hashlib.sha256(text).hexdigest(),
+        "overrides": {k: v for k, v in overrides.items() if v is not None},
+        "scenario_toml": dump_spec(spec),
+        "timings_s": {
+            "load_and_validate": t_load,
+            "simulate_wall": t_sim,
+            "kernel": result.wall_time,
+            "baseline_readings": t_read,
+        },
+    }
+    folder = output if output is not None else Path("shoal-results") / scenario.name
+    folder = write_results(result, folder, scenario, extra=extra)
+    console.print(f"results written to [bold]{escape(str(folder))}[/bold]")
+    if plot or report:
+        from .output import load_results
+
+        res = load_results(folder)
+        if plot and res.dataset is not None:
+            from .plots import plot_results
+
+            files = plot_results(res)
+            console.print(f"{len(files)} figures written to {escape(str(files[0].parent))}")
+        if report:
+            from .report import write_report
+
+            console.print(f"report written to {escape(str(write_report(res)))}")
     if result.diverged.any():
-        raise typer.Exit(1)
+        raise typer.Exit(EXIT_FAILED)
+
+
+@app.command()
+def validate(
+    file: Annotated[str, typer.Argument(help="Scenario file, or a bundled scenario's name.")],
+) -> None:
+    """Check a scenario file without running it: exit 0 if valid, 2 with every problem if not."""
+    spec, scenario, path = _load_spec(file)
+    o = scenario.options
+    console.print(
+        f"[green]valid[/green]: {escape(str(path))}: scenario {escape(scenario.name)!r}, "
+        f"{len(scenario.vessels)} vessels, schemes "
+        f"{escape(', '.join(s.name for s in scenario.schemes))}, "
+        f"path {scenario.path.length:.1f} m in {len(scenario.path.segments)} segments, "
+        f"t_end {o.t_end:g} s, {o.n_steps} steps of {o.dt:g} s"
+    )
+
+
+@app.command()
+def scenarios() -> None:
+    """List the bundled scenario files (run one with `shoal run NAME`)."""
+    from .scenario_files import ScenarioFileError, bundled_scenarios, read_spec, resolve
+
+    table = Table(title="Bundled scenarios")
+    for col in ("name", "vessels", "schemes", "path", "t_end (s)", "description"):
+        table.add_column(col)
+    files = bundled_scenarios()
+    for name, path in files.items():
+        try:
+            spec = read_spec(path)
+            sc = resolve(spec, str(path))
+        except ScenarioFileError as exc:
+            table.add_row(name, "-", "-", "-", "-", f"[red]invalid[/red]: {escape(str(exc))}")
+            continue
+        desc = spec.description if len(spec.description) <= 70 else spec.description[:67] + "..."
+        table.add_row(
+            name, str(len(sc.vessels)), ", ".join(s.name for s in sc.schemes),
+            f"{sc.path.length:.0f} m, {len(sc.path.segments)} segments",
+            f"{sc.options.t_end:.1f}", escape(desc[:90]),
+        )  # fmt: skip
+    console.print(table)
+    if files:
+        console.print(f"in {escape(str(next(iter(files.values())).parent))}")
+
+
+@app.command()
+def show(
+    file: Annotated[str, typer.Argument(help="Scenario file, or a bundled scenario's name.")],
+    format: Annotated[
+        str,
+        typer.Option(
+            "--format",
+            help="toml: the file with every default filled in (re-readable); json: the "
+            "scenario as resolved (every value, as in provenance.json).",
+        ),
+    ] = "toml",
+) -> None:
+    """Print a scenario with every default filled in."""
+    from .output import _jsonable
+    from .scenario_files import dump_spec
+    from .scenarios import describe_scenario
+
+    if format not in ("toml", "json"):
+        raise _bad_input(f"--format must be toml or json, got {format!r}")
+    spec, scenario, path = _load_spec(file)
+    if format == "toml":
+        typer.echo(f"# {path}, every default filled in (shoal show)\n" + dump_spec(spec))
+    else:
+        typer.echo(json.dumps(_jsonable(describe_scenario(scenario)), indent=1))
+
+
+def _load_results(folder: Path):
+    from .output import ResultsError, load_results
+
+    try:
+        return load_results(folder)
+    except ResultsError as exc:
+        raise _bad_input(str(exc)) from None
+
+
+@app.command("plot")
+def plot_cmd(
+    results: Annotated[Path, typer.Argument(help="A results folder written by `shoal run`.")],
+    format: Annotated[
+        str, typer.Option("--format", help="png, svg or pdf; several comma-separated.")
+    ] = "png",
+    dpi: Annotated[int, typer.Option(help="Resolution of raster figures.")] = 120,
+    scheme: Annotated[
+        str | None, typer.Option(help="Scheme of Figs. 4 and 9-15 (default: SC-ESO).")
+    ] = None,
+    output: Annotated[
+        Path | None, typer.Option(help="Folder for the figures (default: RESULTS/figures).")
+    ] = None,
+    formation_every: Annotated[
+        float, typer.Option(help="Draw the formation every this many seconds (Fig. 4).")
+    ] = 25.0,
+) -> None:
+    """Write the paper's Figures 4-15 for a results folder."""
+    from .plots import plot_results
+
+    res = _load_results(results)
+    formats = [f.strip() for f in format.split(",") if f.strip()]
+    try:
+        files = plot_results(res, output, formats, dpi, scheme, formation_every)
+    except ValueError as exc:
+        raise _bad_input(str(exc)) from None
+    for msg in res.diverged().values():
+        console.print(f"[red]DIVERGED[/red] (not plotted) {escape(msg)}")
+    for f in files:
+        console.print(escape(str(f)))
+
+
+@app.command("report")
+def report_cmd(
+    results: Annotated[Path, typer.Argument(help="A results folder written by `shoal run`.")],
+    output: Annotated[
+        Path | None, typer.Option(help="The HTML file (default: RESULTS/report.html).")
+    ] = None,
+    scheme: Annotated[
+        str | None, typer.Option(help="Scheme of Figs. 4 and 9-15 (default: SC-ESO).")
+    ] = None,
+) -> None:
+    """Write one self-contained HTML report: tables, claim checks, figures, provenance."""
+    from .report import claim_checks, write_report
+
+    res = _load_results(results)
+    try:
+        path = write_report(res, output, scheme)
+    except ValueError as exc:
+        raise _bad_input(str(exc)) from None
+    for c in claim_checks(res):
+        mark = {True: "[green]PASS[/green]", False: "[red]FAIL[/red]", None: "n/a "}[c.passed]
+        console.print(f"{mark} {escape(c.claim)}: {escape(c.measured)}")
+    console.print(f"report written to [bold]{escape(str(path))}[/bold]")
+
+
+@app.command("animate")
+def animate_cmd(
+    results: Annotated[Path, typer.Argument(help="A results folder written by `shoal run`.")],
+    scheme: Annotated[str | None, typer.Option(help="Scheme to animate (default: SC-ESO).")] = None,
+    format: Annotated[
+        str, typer.Option("--format", help="auto (GIF, and MP4 if ffmpeg exists), gif or mp4.")
+    ] = "auto",
+    fps: Annotated[int, typer.Option(help="Frames per second.")] = 15,
+    frames: Annotated[int, typer.Option(help="Number of frames.")] = 150,
+    dpi: Annotated[int, typer.Option(help="Resolution.")] = 80,
+    output: Annotated[
+        Path | None, typer.Option(help="Folder for the files (default: RESULTS).")
+    ] = None,
+) -> None:
+    """Animate the formation along the path: hull shapes with heading (GIF, MP4 with ffmpeg)."""
+    from .animation import animate_results
+
+    res = _load_results(results)
+    try:
+        files = animate_results(res, output, scheme, format, fps, frames, dpi)
+    except ValueError as exc:
+        raise _bad_input(str(exc)) from None
+    for f in files:
+        console.print(escape(str(f)))
 
 
 def _fmt(v: float) -> str:
@@ -185,19 +520,19 @@ def _print_readings(scenario, chosen: str, options) -> None:
 
     from .metrics import metrics_table
     from .scenarios import BaselineReading, paper_schemes
-    from .simulation import simulate
 
-    sc = scenario.schemes[0]
+    by_name = {s.name: s for s in scenario.schemes}
+    sc = by_name["SC-ESO"]
+    hgo_gain = by_name["HGO"].observer.gain
     runs, labels = [], []
     for reading in BaselineReading:
-        hgo_gain = scenario.schemes[2].observer.gain
         schemes = paper_schemes(reading, sc.observer, hgo_gain, sc.controller)
         for s in schemes[1:]:
             runs.append(scenario.run_for(s))
             labels.append((reading.value, s.name))
-    runs.append(scenario.run_for(scenario.schemes[0]))
+    runs.append(scenario.run_for(sc))
     labels.append(("all", "SC-ESO"))
-    res = simulate(runs, replace(options, record_interval=0))
+    res = _simulate(runs, replace(options, record_interval=0), "baseline readings")
     mt = metrics_table(res)
     table = Table(title="Baseline readings (READING.md item 7): IAE of y_e and x_e, vessels 1/2/3")
     for col in ("reading", "scheme", "IAE y_e", "IAE x_e", "saturated % (sway)", "diverged"):
@@ -213,6 +548,9 @@ def _print_readings(scenario, chosen: str, options) -> None:
             "yes" if res.diverged[i] else "no",
         )
     console.print(table)
+
+
+__import__("shoal.sweep_cli", fromlist=["register"]).register(app)  # sweep, summarize (issue 4)
 
 
 if __name__ == "__main__":  # pragma: no cover

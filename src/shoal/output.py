@@ -8,6 +8,7 @@ end), so a run that fails leaves nothing that looks complete.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -15,7 +16,9 @@ import platform
 import shutil
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import xarray as xr
@@ -23,7 +26,19 @@ import xarray as xr
 from .metrics import metrics_table, table3
 from .simulation import CHANNELS, BatchResult
 
-__all__ = ["to_dataset", "write_results", "markdown_table", "provenance"]
+if TYPE_CHECKING:
+    import pandas as pd
+
+__all__ = [
+    "to_dataset",
+    "write_results",
+    "markdown_table",
+    "provenance",
+    "load_results",
+    "Results",
+    "ResultsError",
+    "atomic_folder",
+]
 
 _EARTH = ("x", "y", "psi")
 _BODY = ("u", "v", "r")
@@ -144,6 +159,10 @@ def provenance(result: BatchResult, scenario=None, extra: dict | None = None) ->
         "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "scenario": resolved,
         "scenario_sha256": hashlib.sha256(text.encode()).hexdigest(),
+        "seed": None,
+        "randomness": "none: the engine is deterministic and draws no random numbers",
+        "threads": __import__("numba").get_num_threads(),
+        "runs": [r.label for r in result.runs],
         "kernel_wall_time_s": result.wall_time,
         "diverged": {
             r.label: result.failure_message(i)
@@ -153,6 +172,83 @@ def provenance(result: BatchResult, scenario=None, extra: dict | None = None) ->
     }
     rec.update(extra or {})
     return _jsonable(rec)
+
+
+class ResultsError(ValueError):
+    """A folder that is not a complete shoal results folder."""
+
+
+@dataclass
+class Results:
+    """A results folder read back: what :func:`write_results` wrote.
+
+    Attributes:
+        folder: the folder.
+        dataset: the time series (``timeseries.nc``), or None if nothing was recorded.
+        metrics: ``metrics.csv`` as a DataFrame.
+        table3: ``table3.csv`` as a DataFrame, or None (not the paper's four schemes).
+        provenance: ``provenance.json``.
+    """
+
+    folder: Path
+    dataset: xr.Dataset | None
+    metrics: pd.DataFrame
+    table3: pd.DataFrame | None
+    provenance: dict
+
+    @property
+    def schemes(self) -> list[str]:
+        """Run labels in order."""
+        return list(dict.fromkeys(self.metrics["scheme"]))
+
+    @property
+    def name(self) -> str:
+        scenario = self.provenance.get("scenario") or {}
+        return scenario.get("name") or self.folder.name
+
+    def diverged(self) -> dict[str, str]:
+        """Label -> divergence message, for every run that diverged."""
+        return dict(self.provenance.get("diverged") or {})
+
+
+def load_results(folder: str | os.PathLike) -> Results:
+    """Read a results folder written by :func:`write_results` (``shoal run``)."""
+    import pandas as pd
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ResultsError(f"{folder}: no such results folder")
+    missing = [f for f in ("metrics.csv", "provenance.json") if not (folder / f).is_file()]
+    if missing:
+        raise ResultsError(
+            f"{folder}: not a shoal results folder (missing {', '.join(missing)}); "
+            "expected the output of `shoal run`"
+        )
+    try:
+        prov = json.loads((folder / "provenance.json").read_text())
+        metrics = pd.read_csv(folder / "metrics.csv")
+        t3 = pd.read_csv(folder / "table3.csv") if (folder / "table3.csv").is_file() else None
+        nc = folder / "timeseries.nc"
+        ds = xr.load_dataset(nc, engine="netcdf4") if nc.is_file() else None
+    except (OSError, ValueError) as exc:
+        raise ResultsError(f"{folder}: cannot read the results ({exc})") from None
+    return Results(folder, ds, metrics, t3, prov)
+
+
+@contextlib.contextmanager
+def atomic_folder(folder: str | os.PathLike):
+    """Yield a temporary sibling of ``folder``; on success it replaces ``folder``."""
+    folder = Path(folder)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.partial-", dir=folder.parent))
+    try:
+        yield tmp
+        if folder.exists():
+            shutil.rmtree(folder)
+        tmp.rename(folder)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
 
 
 def write_results(
