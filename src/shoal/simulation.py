@@ -698,8 +698,10 @@ def simulate(runs: Run | Sequence[Run], options: SimulationOptions | None = None
             g_fail = np.full((len(grp), 9), np.nan)
             t0 = _time.perf_counter()
             try:
-                _simulate_batch(*fns, first.observer.n_states, *packed, settings, g_rec, g_acc,
-                                g_status, g_fail)  # fmt: skip
+                # runs differ in cost (saturation, divergence): hand them out one at a time
+                with numba.parallel_chunksize(1):
+                    _simulate_batch(*fns, first.observer.n_states, *packed, settings, g_rec,
+                                    g_acc, g_status, g_fail)  # fmt: skip
             except SystemError as exc:  # an exception raised inside a compiled plugin
                 raise RuntimeError(
                     f"the kernels of {type(first.observer).__name__}/"

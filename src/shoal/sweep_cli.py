@@ -1,0 +1,265 @@
+"""``shoal sweep FILE`` and ``shoal summarize RESULTS`` (see :mod:`shoal.sweeps`).
+
+Plain functions, registered on shoal's Typer app by :func:`register`. Exit
+codes: 0 done, 1 failed (a cluster or worker error), 2 bad input, 130
+interrupted (run the same command again to finish the missing chunks).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+__all__ = ["sweep", "summarize", "register", "DEFAULT_FIGURE_METRICS"]
+
+console = Console(width=None if Console().is_terminal else 160)
+
+DEFAULT_FIGURE_METRICS = (
+    "iae_x", "iae_y", "iae_ve", "iae_position", "rmse_integral_y", "time_to_formation",
+)  # fmt: skip
+"""Metrics shown (table and figures) when the sweep keeps more than six."""
+
+
+def _parse_set(items: list[str] | None) -> dict:
+    out = {}
+    for item in items or []:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise typer.BadParameter(f"--set expects PATH=VALUE, got {item!r}")
+        try:
+            value = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()  # a bare word: text
+        out[key] = value
+    return out
+
+
+def _fmt(v: float) -> str:
+    import math
+
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return f"{v:.4g}"
+
+
+def sweep(
+    file: Annotated[Path, typer.Argument(help="A sweep file (TOML).", show_default=False)],
+    output: Annotated[
+        Path | None,
+        typer.Option(help="Results folder [default: shoal-results/sweeps/<name>]."),
+    ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(help="Run on the Dask cluster at this address (tcp://host:port)."),
+    ] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option(help="Start a local Dask cluster of N worker processes, 1 thread each."),
+    ] = None,
+    chunk_size: Annotated[
+        int | None, typer.Option(help="Runs per chunk [default: the file's, else 32].")
+    ] = None,
+    samples: Annotated[
+        int | None, typer.Option(help="Monte-Carlo samples (replaces the file's).")
+    ] = None,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--set",
+            help="Change the scenario: PATH=VALUE (a TOML value), e.g. simulation.t_end=60.",
+        ),
+    ] = None,
+    engine_threads: Annotated[
+        int | None,
+        typer.Option(help="Engine threads per chunk [default: all cores here, 1 on workers]."),
+    ] = None,
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="Start again if the folder holds results.")
+    ] = False,
+    check: Annotated[
+        bool, typer.Option("--check", help="Validate and show the plan; simulate nothing.")
+    ] = False,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+) -> None:
+    """Run a parameter sweep or Monte-Carlo study; resumes an interrupted one."""
+    from .sweeps import SweepFileError, SweepResultsError, load_results, load_sweep, run_sweep
+
+    if scheduler is not None and workers is not None:
+        console.print("[red]bad input:[/red] give --scheduler or --workers, not both")
+        raise typer.Exit(2)
+    for name, value in (("--workers", workers), ("--chunk-size", chunk_size),
+                        ("--samples", samples), ("--engine-threads", engine_threads)):  # fmt: skip
+        if value is not None and value < 1:
+            console.print(f"[red]bad input:[/red] {name} must be at least 1, got {value}")
+            raise typer.Exit(2)
+    try:
+        overrides = _parse_set(set_)
+        sw = load_sweep(file, samples=samples, chunk_size=chunk_size, overrides=overrides)
+    except (SweepFileError, typer.BadParameter) as exc:
+        console.print(f"[red]bad sweep file:[/red] {exc}", highlight=False)
+        raise typer.Exit(2) from None
+    folder = output or Path("shoal-results") / "sweeps" / sw.name
+    console.print(
+        f"sweep [bold]{sw.name}[/bold]: {sw.n_runs:,} runs = {sw.n_points:,} grid point"
+        f"{'s' * (sw.n_points != 1)} x {sw.samples:,} sample{'s' * (sw.samples != 1)} x "
+        f"{sw.n_schemes} scheme{'s' * (sw.n_schemes != 1)} ({', '.join(sw.scheme_names)}); "
+        f"{sw.n_chunks:,} chunks of {sw.chunk_size}; results in {folder}",
+        highlight=False,
+    )
+    if check:
+        _print_plan(sw)
+        return
+    try:
+        outcome = run_sweep(
+            sw,
+            folder,
+            scheduler=scheduler,
+            workers=workers,
+            engine_threads=engine_threads,
+            overwrite=overwrite,
+            progress=progress,
+            console=console,
+        )
+    except SweepResultsError as exc:
+        console.print(f"[red]bad output folder:[/red] {exc}", highlight=False)
+        raise typer.Exit(2) from None
+    except KeyboardInterrupt:
+        from .sweeps import chunk_files
+
+        n = len(chunk_files(folder)) if folder.exists() else 0
+        console.print(
+            f"[yellow]interrupted[/yellow]: {n} of {sw.n_chunks} chunks are in {folder}; run "
+            "the same command again to finish the rest"
+        )
+        raise typer.Exit(130) from None
+    except Exception as exc:  # noqa: BLE001 (a cluster, a worker or a chunk failed)
+        console.print(
+            f"[red]failed:[/red] {type(exc).__name__}: {exc}\nthe chunks finished so far are "
+            f"kept in {folder}; run the same command again to go on",
+            highlight=False,
+        )
+        raise typer.Exit(1) from None
+    if outcome.chunks_before:
+        console.print(
+            f"resumed: {outcome.chunks_before} chunks were already done, ran {outcome.chunks_run}"
+        )
+    rate = outcome.runs_per_second
+    console.print(
+        f"{outcome.runs_run:,} runs in {outcome.wall_time:.1f} s"
+        + (f" ({rate:.1f} runs/s)" if outcome.runs_run else "")
+        + f" on {outcome.executor}"
+        + (f", after {outcome.startup_time:.1f} s of cluster start" if outcome.startup_time else "")
+    )
+    df = load_results(folder)
+    runs = df.drop_duplicates("run")
+    counts = runs.groupby("scheme", sort=False)["diverged"].agg(["sum", "count"])
+    console.print(
+        "diverged runs: "
+        + ", ".join(f"{s} {int(r['sum'])}/{int(r['count'])}" for s, r in counts.iterrows())
+    )
+    console.print(f"results in [bold]{folder}[/bold]; next: shoal summarize {folder}")
+
+
+def _print_plan(sw) -> None:
+    table = Table(title="parameters")
+    for col in ("column", "path", "kind", "operation", "values / distribution"):
+        table.add_column(col)
+    for p in sw.parameters:
+        if p.kind == "random":
+            bounds = ", ".join(
+                f"{k} {getattr(p, k):g}"
+                for k in ("low", "high", "mean", "std")
+                if getattr(p, k) is not None
+            )
+            what = f"{p.distribution} ({bounds})"
+        else:
+            shown = ", ".join(_fmt(v) if isinstance(v, float) else repr(v) for v in p.values[:6])
+            what = f"{len(p.values)}: {shown}" + (" ..." if len(p.values) > 6 else "")
+        table.add_row(p.name, p.path, p.kind, p.operation, what)
+    console.print(table)
+    console.print(f"sampling: {sw.spec.sampling}, seed {sw.seed}; metrics: {', '.join(sw.metrics)}")
+
+
+def summarize(
+    results: Annotated[Path, typer.Argument(help="A sweep's results folder.", show_default=False)],
+    output: Annotated[
+        Path | None, typer.Option(help="Where to write summary.csv and figures [RESULTS/_summary].")
+    ] = None,
+    metric: Annotated[
+        list[str] | None,
+        typer.Option(help="A metric to show and plot (repeat) [default: the sweep's, up to six]."),
+    ] = None,
+    by: Annotated[
+        list[str] | None,
+        typer.Option(help="Also group by this column (repeat), e.g. vessel or a parameter."),
+    ] = None,
+    figures: Annotated[bool, typer.Option(help="Write the PNG figures.")] = True,
+) -> None:
+    """Statistics per scheme and metric (CSV too), box plots and heatmaps of a sweep."""
+    from .sweeps import SweepResultsError, chunk_files, load_results, read_manifest
+    from .sweeps import summarize as summarize_frame
+
+    try:
+        manifest = read_manifest(results)
+        df = load_results(results)
+    except SweepResultsError as exc:
+        console.print(f"[red]bad results folder:[/red] {exc}", highlight=False)
+        raise typer.Exit(2) from None
+    kept = list(manifest.get("metrics", []))
+    chosen = list(metric or [])
+    unknown = [m for m in chosen if m not in kept]
+    missing_by = [b for b in by or [] if b not in df.columns]
+    if unknown or missing_by:
+        what = unknown + missing_by
+        console.print(
+            f"[red]bad input:[/red] not a column of these results: {', '.join(what)}; "
+            f"metrics: {', '.join(kept)}",
+            highlight=False,
+        )
+        raise typer.Exit(2)
+    if not chosen:
+        chosen = kept if len(kept) <= 6 else [m for m in DEFAULT_FIGURE_METRICS if m in kept]
+        chosen = chosen or kept[:6]
+    n_files, n_chunks = len(chunk_files(results)), manifest.get("n_chunks")
+    if n_chunks is not None and n_files < n_chunks:
+        console.print(
+            f"[yellow]incomplete[/yellow]: {n_files} of {n_chunks} chunks; statistics of the "
+            "runs done so far"
+        )
+    stats = summarize_frame(df, kept, by or ())
+    out = output or Path(results) / "_summary"
+    out.mkdir(parents=True, exist_ok=True)
+    stats.to_csv(out / "summary.csv", index=False)
+
+    table = Table(
+        title=f"{manifest.get('name')}: {df['run'].nunique():,} runs, rows = runs x vessels"
+    )
+    cols = ["scheme", *(by or []), "metric", "n", "mean", "std", "median", "p5", "p95", "diverged"]
+    for c in cols:
+        table.add_column(c, justify="left" if c in ("scheme", "metric", *(by or [])) else "right")
+    shown = stats[stats["metric"].isin(chosen)]
+    for _, r in shown.iterrows():
+        table.add_row(
+            str(r["scheme"]), *[str(r[b]) for b in by or []], r["metric"], str(r["n"]),
+            *[_fmt(r[k]) for k in ("mean", "std", "median", "p5", "p95")],
+            f"{100 * r['divergence_rate']:.1f}%",
+        )  # fmt: skip
+    console.print(table)
+    console.print(f"all {len(kept)} metrics in [bold]{out / 'summary.csv'}[/bold]")
+    if figures:
+        from .sweep_plots import write_figures
+
+        for path in write_figures(df, manifest, out, chosen):
+            console.print(f"figure: {path}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``sweep`` and ``summarize`` to shoal's command line."""
+    app.command()(sweep)
+    app.command()(summarize)

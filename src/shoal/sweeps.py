@@ -1,0 +1,1853 @@
+"""Monte-Carlo studies and parameter sweeps: sweep files, seeds, chunks, Parquet, Dask.
+
+A sweep file (TOML, validated with Pydantic) names a base scenario file and the
+values to vary in it, each by its dotted path into the scenario file's
+structure (the keys of :mod:`shoal.scenario_files`)::
+
+    name = "paper-monte-carlo"
+    scenario = "paper"                 # a bundled scenario, or a file (relative to this one)
+    schemes = ["SC-ESO", "ESO", "HGO", "none"]   # default: the scenario's schemes
+    samples = 1000                     # Monte-Carlo draws (needed when a parameter is random)
+    sampling = "independent"           # or "latin-hypercube" (all random parameters at once)
+    seed = 2021
+    metrics = ["iae_x", "iae_y"]       # columns of shoal.metrics_table to keep (default all)
+    chunk_size = 32                    # runs per engine call and per Parquet file
+
+    [set]                              # fixed changes to the scenario, by dotted path
+    "simulation.t_end" = 60
+
+    [[parameters]]                     # a list: every value is a point of the grid
+    path = "controller.kp"
+    values = [5, 10, 20]
+
+    [[parameters]]                     # a grid: num values from start to stop
+    path = "eso.bandwidth"
+    grid = { start = 1, stop = 6, num = 11, scale = "linear" }   # or "log"
+
+    [[parameters]]                     # a random draw per Monte-Carlo sample
+    path = "vessels.*.plant.*"         # every coefficient of every vessel's plant ...
+    independent = true                 # ... each drawn on its own (default: one value for all)
+    operation = "scale"                # multiply the base value (or "add"; default "set")
+    distribution = "uniform"           # low, high; or "normal": mean, std (low/high truncate)
+    low = 0.95
+    high = 1.05
+
+Paths count list items from 1 (``vessels.2.offset``), ``*`` matches every item
+or key, and going into a value that the scenario file gives by name expands it
+first: ``fleet.disturbance = "paper"`` becomes the table of Eq. 36-37, a named
+parameter set its coefficients, a number given for three axes a list of three;
+a vessel's missing key starts from the fleet's value, and a vessel's missing
+``plant``, ``parameters`` or ``disturbance`` from what the base scenario
+resolves to for that vessel. ``[set]`` tables merge: each value in them is set
+at its own dotted path. Every case is resolved through the scenario-file loader
+(:mod:`shoal.scenario_files`) before anything runs, so a sweep can vary anything
+a scenario file can say, and nothing the loader would reject gets simulated.
+
+The sweep is the product of the list and grid parameters (the grid points,
+first parameter slowest) with ``samples`` draws of the random parameters and
+with the schemes. Case ``c = point * samples + sample``; run
+``r = c * n_schemes + k``. The draws of a sample depend only on the sweep seed
+and the sample's index: sample ``s`` has seed
+``SeedSequence([seed, s]).generate_state(1, uint64) >> 1`` and its values are
+``default_rng(that seed).random(n_random)`` mapped through each distribution's
+inverse CDF (Latin hypercube: a joint stratified design from the sweep seed),
+so every scheme and every grid point sees the same draws, and no number depends
+on chunking, worker count or order.
+
+Runs are executed in chunks of ``chunk_size`` consecutive runs, each chunk one
+:func:`shoal.simulate` call with ``record_interval = 0`` (only the engine's
+accumulators, turned into metrics by :func:`shoal.metrics_table`). Each
+finished chunk is written at once as ``RESULTS/chunk-NNNNNN.parquet`` (a temp
+file, fsync, then rename), one row per run and vessel. ``RESULTS/_sweep.json``
+records the sweep and its fingerprint; running the same sweep into the same
+folder again runs only the chunks that are missing. ``pandas.read_parquet(RESULTS)``
+reads the whole dataset.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import difflib
+import hashlib
+import itertools
+import json
+import math
+import os
+import re
+import shutil
+import time
+import tomllib
+import typing
+import uuid
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from .disturbances import MONOMIALS, NO_DISTURBANCE, PAPER_DISTURBANCE, DisturbanceModel
+from .scenario_files import (
+    ScenarioFile,
+    ScenarioFileError,
+    find_scenario,
+    parse_quantity,
+    parse_scenario,
+    read_spec,
+    resolve,
+    to_toml,
+)
+from .vessel import PARAMETER_SETS, VesselParameters
+
+__all__ = [
+    "SweepFileError",
+    "SweepResultsError",
+    "SweepFile",
+    "ParameterSpec",
+    "GridSpec",
+    "Parameter",
+    "Sweep",
+    "ChunkTask",
+    "SweepOutcome",
+    "read_sweep",
+    "load_sweep",
+    "sample_seed",
+    "run_chunk",
+    "run_sweep",
+    "load_results",
+    "read_manifest",
+    "summarize",
+    "metric_names",
+    "IDENTITY_COLUMNS",
+    "DEFAULT_CHUNK_SIZE",
+    "MAX_RUNS",
+]
+
+DEFAULT_CHUNK_SIZE = 32
+"""Runs per chunk unless the sweep file or the command says otherwise."""
+MAX_RUNS = 50_000_000
+"""Most runs a sweep may ask for."""
+MANIFEST = "_sweep.json"
+FORMAT = "shoal-sweep/1"
+IDENTITY_COLUMNS = (
+    "run", "point", "sample", "seed", "scheme", "vessel", "diverged", "diverged_at",
+)  # fmt: skip
+"""Columns of every result row besides the parameters and metrics."""
+_METADATA_KEY = b"shoal.sweep"
+_CHUNK_RE = re.compile(r"^chunk-(\d{6,})\.parquet$")
+_LHS_TAG = 0x4C48_5300  # "LHS": entropy word of the Latin-hypercube design
+
+
+# ---------------------------------------------------------------------------
+# Errors
+# ---------------------------------------------------------------------------
+
+
+class SweepFileError(ScenarioFileError):
+    """A sweep file that cannot be used: every problem, each with its field.
+
+    Same shape as :class:`shoal.scenario_files.ScenarioFileError` (``source``,
+    ``problems`` as ``(field, message)`` pairs, list items counted from 1).
+    """
+
+
+class SweepResultsError(RuntimeError):
+    """A results folder that does not hold this sweep (or is not a sweep's at all)."""
+
+
+# ---------------------------------------------------------------------------
+# The sweep file schema
+# ---------------------------------------------------------------------------
+
+
+def _number_in(value: Any) -> Any:
+    if isinstance(value, bool):
+        raise ValueError("expected a number, got a boolean")
+    if isinstance(value, str):
+        return parse_quantity(value)
+    return value
+
+
+Number = Annotated[float, BeforeValidator(_number_in), Field(strict=True)]
+_PATH_RE = r"^[A-Za-z0-9_*-]+(\.[A-Za-z0-9_*-]+)*$"
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+class GridSpec(_Model):
+    """``num`` values from ``start`` to ``stop`` (both included), evenly or log-spaced."""
+
+    start: Number
+    stop: Number
+    num: Annotated[int, Field(strict=True, ge=1, le=100_000)]
+    scale: Literal["linear", "log"] = "linear"
+
+    @model_validator(mode="after")
+    def _check(self) -> GridSpec:
+        if self.scale == "log" and not (self.start > 0 and self.stop > 0):
+            raise ValueError(
+                f"a log grid needs start and stop > 0; got start = {self.start:g}, "
+                f"stop = {self.stop:g}"
+            )
+        if self.num == 1 and self.start != self.stop:
+            raise ValueError("num = 1 needs start = stop (or give values = [x])")
+        return self
+
+    def values(self) -> tuple[float, ...]:
+        if self.scale == "log":
+            v = np.geomspace(self.start, self.stop, self.num)
+        else:
+            v = np.linspace(self.start, self.stop, self.num)
+        return tuple(float(x) for x in v)
+
+
+class ParameterSpec(_Model):
+    """One varied quantity: a list (``values``), a ``grid`` or a random ``distribution``."""
+
+    path: Annotated[str, Field(pattern=_PATH_RE, max_length=300)]
+    name: Annotated[str, Field(min_length=1, max_length=120)] | None = None
+    values: Annotated[list[Any], Field(min_length=1)] | None = None
+    grid: GridSpec | None = None
+    distribution: Literal["uniform", "normal"] | None = None
+    low: Number | None = None
+    high: Number | None = None
+    mean: Number | None = None
+    std: Annotated[float, BeforeValidator(_number_in), Field(strict=True, gt=0)] | None = None
+    operation: Literal["set", "add", "scale"] = "set"
+    independent: Annotated[bool, Field(strict=True)] = False
+
+    @model_validator(mode="after")
+    def _check(self) -> ParameterSpec:
+        given = [k for k in ("values", "grid", "distribution") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(
+                "expected exactly one of values = [...], grid = {start, stop, num} or "
+                f"distribution = 'uniform' | 'normal'; got {', '.join(given) or 'none'}"
+            )
+        bounds = {k: getattr(self, k) for k in ("low", "high", "mean", "std")}
+        if self.distribution is None:
+            extra = [k for k, v in bounds.items() if v is not None]
+            if extra:
+                raise ValueError(f"{', '.join(extra)} only go with a distribution")
+        elif self.distribution == "uniform":
+            if self.low is None or self.high is None:
+                raise ValueError("a uniform distribution needs low and high")
+            if self.mean is not None or self.std is not None:
+                raise ValueError("a uniform distribution takes low and high, not mean or std")
+            if not self.low < self.high:
+                raise ValueError(f"needs low < high; got low = {self.low:g}, high = {self.high:g}")
+        else:
+            if self.mean is None or self.std is None:
+                raise ValueError("a normal distribution needs mean and std (low, high truncate it)")
+            lo = -math.inf if self.low is None else self.low
+            hi = math.inf if self.high is None else self.high
+            if not lo < hi:
+                raise ValueError(f"needs low < high; got low = {lo:g}, high = {hi:g}")
+        if self.independent and "*" not in self.path:
+            raise ValueError(
+                "independent = true draws each match of a * on its own; the path has no *"
+            )
+        if self.independent and self.name is not None:
+            raise ValueError(
+                "independent parameters are named by their concrete paths; leave out name"
+            )
+        return self
+
+    @property
+    def kind(self) -> str:
+        return "values" if self.values is not None else "grid" if self.grid else "random"
+
+
+class SweepFile(_Model):
+    """A whole sweep file (see the module docstring for the layout)."""
+
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", max_length=80)]
+    description: str = ""
+    scenario: Annotated[str, Field(min_length=1)]
+    schemes: Annotated[list[str | dict[str, Any]], Field(min_length=1)] | None = None
+    samples: Annotated[int, Field(strict=True, ge=1, le=MAX_RUNS)] | None = None
+    sampling: Literal["independent", "latin-hypercube"] = "independent"
+    seed: Annotated[int, Field(strict=True, ge=0, lt=2**63)] = 0
+    metrics: Annotated[list[str], Field(min_length=1)] | None = None
+    chunk_size: Annotated[int, Field(strict=True, ge=1, le=1_000_000)] | None = None
+    set_: Annotated[dict[str, Any], Field(alias="set")] = {}
+    parameters: list[ParameterSpec] = []
+
+    model_config = ConfigDict(
+        extra="forbid", allow_inf_nan=False, frozen=True, populate_by_name=True
+    )
+
+    @field_validator("metrics")
+    @classmethod
+    def _unique_metrics(cls, v):
+        if v is not None and len(set(v)) != len(v):
+            dup = sorted({m for m in v if v.count(m) > 1})
+            raise ValueError(f"each metric once; repeated: {', '.join(dup)}")
+        return v
+
+
+# ---------------------------------------------------------------------------
+# Error formatting
+# ---------------------------------------------------------------------------
+
+
+def _dotted(loc: Iterable) -> str:
+    parts = []
+    for p in loc:
+        if isinstance(p, str) and p.startswith(("function-", "union[", "list[", "dict[")):
+            continue
+        parts.append(str(p + 1) if isinstance(p, int) else str(p))
+    return ".".join(parts) or "(file)"
+
+
+def _models_in(tp: Any) -> list[type[BaseModel]]:
+    """The Pydantic models an annotation may hold (through Annotated, unions, lists)."""
+    if isinstance(tp, type) and issubclass(tp, BaseModel):
+        return [tp]
+    out = []
+    for arg in typing.get_args(tp):
+        out.extend(_models_in(arg))
+    return out
+
+
+def _model_fields_at(loc: tuple) -> list[str] | None:
+    """The keys allowed at ``loc`` of a sweep file (for 'did you mean')."""
+    models: list = [SweepFile]
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        nxt = []
+        for m in models:
+            f = next((f for k, f in m.model_fields.items() if (f.alias or k) == part), None)
+            if f is not None:
+                nxt.extend(_models_in(f.annotation))
+        models = nxt
+    if len(models) == 1:
+        return [f.alias or k for k, f in models[0].model_fields.items()]
+    return None
+
+
+def _problems_from(exc: ValidationError) -> list[tuple[str, str]]:
+    problems = []
+    for err in exc.errors(include_url=False):
+        loc = tuple(err["loc"])
+        if err["type"] == "extra_forbidden":
+            allowed = _model_fields_at(loc[:-1])
+            key = str(loc[-1])
+            if allowed:
+                close = difflib.get_close_matches(key, allowed, n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                msg = f"unknown key{hint}; expected one of: {', '.join(allowed)}"
+            else:
+                msg = "unknown key"
+        elif err["type"] == "missing":
+            msg = "required field is missing"
+        else:
+            msg = err["msg"]
+            if msg.startswith("Value error, "):
+                msg = msg[len("Value error, ") :]
+            if "input" in err and not isinstance(err["input"], dict):
+                text = repr(err["input"])
+                msg += f"; got {text if len(text) <= 60 else text[:57] + '...'}"
+        problems.append((_dotted(loc), msg))
+    return problems
+
+
+# ---------------------------------------------------------------------------
+# Dotted paths into the scenario data
+# ---------------------------------------------------------------------------
+
+
+class _PathError(ValueError):
+    pass
+
+
+_MISSING = object()
+Trail = tuple[str, ...]
+
+
+def _fmt(trail: Sequence[str]) -> str:
+    return ".".join(trail) or "(the scenario)"
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _is_numeric(v: Any) -> bool:
+    return _is_number(v) or (isinstance(v, list) and bool(v) and all(_is_number(x) for x in v))
+
+
+def _kind(v: Any) -> str:
+    if isinstance(v, str):
+        return f"the text {v!r}"
+    if _is_number(v):
+        return f"the number {v!r}"
+    if isinstance(v, bool):
+        return "a boolean"
+    return f"a {type(v).__name__}"
+
+
+def params_table(p: VesselParameters) -> dict:
+    """Vessel coefficients as a scenario-file table (m11 .. d32)."""
+    return {k: float(v) for k, v in p.coefficients().items()}
+
+
+def disturbance_table(model: DisturbanceModel) -> dict:
+    """A :class:`~shoal.DisturbanceModel` as a scenario-file disturbance table."""
+    channels = ("surge", "sway", "yaw")
+
+    def terms(arr):
+        return {
+            c: {m: float(arr[j, k]) for k, m in enumerate(MONOMIALS) if arr[j, k] != 0}
+            for j, c in enumerate(channels)
+        }
+
+    sines = {}
+    for j, c in enumerate(channels):
+        sines[c] = [
+            {
+                "amplitude": float(model.sine_amplitude[j, k]),
+                "omega": float(model.sine_omega[j, k]),
+                "phase": float(model.sine_phase[j, k]),
+            }
+            for k in range(model.sine_amplitude.shape[1])
+            if model.sine_amplitude[j, k] != 0
+            or model.sine_omega[j, k] != 0
+            or model.sine_phase[j, k] != 0
+        ]
+    return {"tau_g": terms(model.g), "tau_d": terms(model.d), "sines": sines}
+
+
+_NAMED_DISTURBANCES = {"paper": PAPER_DISTURBANCE, "none": NO_DISTURBANCE}
+
+
+class _Tree:
+    """The scenario data of a sweep's base, with the expansions that paths need."""
+
+    def __init__(self, data: dict, source: str):
+        self.data = data
+        self.source = source
+        self._resolved = None
+
+    def resolved(self):
+        if self._resolved is None:
+            self._resolved = resolve_data(copy.deepcopy(self.data), self.source)
+        return self._resolved
+
+    def _expand(self, trail: Trail, child: Any, next_token: str | None) -> Any:
+        """The value at ``trail`` in the form a path going on with ``next_token`` needs."""
+        if child is _MISSING:
+            if len(trail) == 3 and trail[0] == "vessels":
+                n, key = int(trail[1]) - 1, trail[2]
+                if key in ("plant", "parameters", "disturbance"):
+                    vessel = self.resolved().vessels[n]
+                    if key == "plant":
+                        # an explicit plant replaces the vessel's plant_scale (not both)
+                        self.data["vessels"][n].pop("plant_scale", None)
+                        return params_table(vessel.plant or vessel.nominal)
+                    if key == "parameters":
+                        return params_table(vessel.nominal)
+                    return disturbance_table(vessel.disturbance)
+                fleet = self.data.get("fleet")
+                if isinstance(fleet, dict) and key in fleet:
+                    return copy.deepcopy(fleet[key])
+            return {} if next_token is not None else _MISSING
+        if next_token is None:
+            return child
+        if isinstance(child, str):
+            key = trail[-1] if trail else ""
+            if key == "disturbance" and child in _NAMED_DISTURBANCES:
+                return disturbance_table(_NAMED_DISTURBANCES[child])
+            if key in ("parameters", "plant") and child in PARAMETER_SETS:
+                return params_table(PARAMETER_SETS[child])
+        if _is_number(child) and (next_token == "*" or next_token.isdigit()):
+            return [child, child, child]  # "a number or three": the same on every axis
+        return child
+
+    def leaves(self, path: str, *, need_value: bool, numeric_only: bool = False) -> list[Trail]:
+        """The concrete paths ``path`` stands for (expanding the data along the way)."""
+        tokens = path.split(".")
+        out: list[Trail] = []
+
+        def visit(node: Any, i: int, trail: Trail) -> None:
+            tok = tokens[i]
+            last = i == len(tokens) - 1
+            if isinstance(node, list):
+                if tok == "*":
+                    keys: list = list(range(len(node)))
+                elif tok.isdigit() and 1 <= int(tok) <= len(node):
+                    keys = [int(tok) - 1]
+                elif tok.isdigit():
+                    raise _PathError(
+                        f"{_fmt(trail)} has {len(node)} item{'s' * (len(node) != 1)}; "
+                        f"there is no item {tok} (items count from 1)"
+                    )
+                else:
+                    raise _PathError(
+                        f"{_fmt(trail)} is a list; expected an item number (1 to {len(node)}) "
+                        f"or *, got {tok!r}"
+                    )
+                labels = [str(k + 1) for k in keys]
+            elif isinstance(node, dict):
+                keys = list(node) if tok == "*" else [tok]
+                labels = [str(k) for k in keys]
+            else:
+                raise _PathError(f"{_fmt(trail)} is {_kind(node)}; it has no {tok!r} inside")
+            if not keys:
+                raise _PathError(f"{_fmt(trail)} is empty; * matches nothing")
+            for key, label in zip(keys, labels, strict=True):
+                t = trail + (label,)
+                present = isinstance(node, list) or key in node
+                child = node[key] if present else _MISSING
+                if last:
+                    if child is _MISSING and need_value:
+                        child = self._expand(t, _MISSING, None)
+                        if child is _MISSING:
+                            raise _PathError(
+                                f"{_fmt(t)} has no value in the scenario to add to or scale; "
+                                "use operation = 'set'"
+                            )
+                        node[key] = child
+                    if numeric_only and not _is_numeric(child):
+                        if tok == "*":
+                            continue  # a wildcard skips text under add/scale (e.g. 'source')
+                        raise _PathError(
+                            f"{_fmt(t)} is {_kind(child)}; add and scale need a number or numbers"
+                        )
+                    out.append(t)
+                    continue
+                new = self._expand(t, child, tokens[i + 1])
+                if new is not child:
+                    node[key] = new
+                visit(new, i + 1, t)
+
+        visit(self.data, 0, ())
+        if not out:
+            raise _PathError(f"{path} matches no number in the scenario")
+        return out
+
+
+def _descend(data: Any, trail: Trail) -> tuple[Any, Any]:
+    node = data
+    for label in trail[:-1]:
+        node = node[int(label) - 1] if isinstance(node, list) else node[label]
+    last = trail[-1]
+    return node, (int(last) - 1 if isinstance(node, list) else last)
+
+
+def _combine(old: Any, value: Any, operation: str, where: str) -> Any:
+    if operation == "set":
+        return copy.deepcopy(value)
+    if isinstance(old, str):
+        try:
+            old = parse_quantity(old)
+        except ValueError:
+            raise _PathError(f"{where} is {_kind(old)}; cannot {operation} it") from None
+    op = (lambda a, b: a + b) if operation == "add" else (lambda a, b: a * b)
+    if _is_number(old) and _is_number(value):
+        return op(old, value)
+    if isinstance(old, list) and _is_numeric(old):
+        if _is_number(value):
+            return [op(a, value) for a in old]
+        if isinstance(value, list) and len(value) == len(old) and _is_numeric(value):
+            return [op(a, b) for a, b in zip(old, value, strict=True)]
+    raise _PathError(f"{where} is {_kind(old)}; cannot {operation} {value!r} to it")
+
+
+def apply_value(data: dict, leaves: Sequence[Trail], value: Any, operation: str) -> None:
+    """Set (or add to, or scale) the value at each concrete path of ``leaves`` in ``data``."""
+    for trail in leaves:
+        node, key = _descend(data, trail)
+        old = node[key] if isinstance(node, list) or key in node else _MISSING
+        if old is _MISSING and operation != "set":
+            raise _PathError(f"{_fmt(trail)} has no value to {operation}")
+        node[key] = _combine(old, value, operation, _fmt(trail))
+
+
+def resolve_data(data: dict, source: str):
+    """A :class:`shoal.Scenario` from scenario-file data, through S's loader.
+
+    Raises :class:`ScenarioFileError` with the loader's own field names.
+    """
+    try:
+        spec = ScenarioFile.model_validate(data)
+    except ValidationError:
+        try:  # the loader's formatted messages: read the data back as a file
+            return parse_scenario(to_toml(data), source)
+        except TypeError as exc:
+            raise ScenarioFileError(source, [("(scenario)", str(exc))]) from None
+    return resolve(spec, source)
+
+
+def _flatten(table: Mapping, prefix: str = "") -> list[tuple[str, Any]]:
+    out = []
+    for k, v in table.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping) and v:
+            out.extend(_flatten(v, key + "."))
+        else:
+            out.append((key, v))
+    return out
+
+
+# ---------------------------------------------------------------------------
+# Seeds and the design
+# ---------------------------------------------------------------------------
+
+
+def sample_seed(seed: int, sample: int) -> int:
+    """The seed of Monte-Carlo sample ``sample`` of a sweep with ``seed`` (63 bits)."""
+    state = np.random.SeedSequence([int(seed), int(sample)]).generate_state(1, dtype=np.uint64)
+    return int(state[0] >> np.uint64(1))
+
+
+def _ndtri(p: np.ndarray) -> np.ndarray:
+    from scipy.special import ndtri
+
+    return ndtri(p)
+
+
+def _ndtr(x: float) -> float:
+    return 0.5 * math.erfc(-x / math.sqrt(2.0))
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One varied quantity of a sweep (an ``independent`` wildcard gives one per match).
+
+    Attributes:
+        name: its column in the results.
+        path: the dotted path as written (may hold ``*``).
+        leaves: the concrete paths its value goes to.
+        kind: ``values`` (a list), ``grid`` or ``random``.
+        operation: ``set``, ``add`` or ``scale``.
+        values: the list or grid values (empty for random ones).
+        distribution, low, high, mean, std: the random ones' distribution.
+        field: where it is in the sweep file (``parameters.2``).
+    """
+
+    name: str
+    path: str
+    leaves: tuple[Trail, ...]
+    kind: str
+    operation: str
+    values: tuple = ()
+    distribution: str | None = None
+    low: float | None = None
+    high: float | None = None
+    mean: float | None = None
+    std: float | None = None
+    field: str = ""
+
+    def from_uniform(self, u: np.ndarray) -> np.ndarray:
+        """Map uniforms in [0, 1) to this parameter's distribution (inverse CDF)."""
+        u = np.clip(u, np.finfo(float).tiny, 1.0 - np.finfo(float).eps / 2)
+        if self.distribution == "uniform":
+            return self.low + (self.high - self.low) * u
+        a = 0.0 if self.low is None else _ndtr((self.low - self.mean) / self.std)
+        b = 1.0 if self.high is None else _ndtr((self.high - self.mean) / self.std)
+        x = self.mean + self.std * _ndtri(a + (b - a) * u)
+        lo = -np.inf if self.low is None else self.low
+        hi = np.inf if self.high is None else self.high
+        return np.clip(x, lo, hi)
+
+    def describe(self) -> dict:
+        d = {
+            "name": self.name,
+            "path": self.path,
+            "leaves": [".".join(t) for t in self.leaves],
+            "kind": self.kind,
+            "operation": self.operation,
+            "field": self.field,
+        }
+        if self.kind == "random":
+            d["distribution"] = self.distribution
+            for k in ("low", "high", "mean", "std"):
+                if getattr(self, k) is not None:
+                    d[k] = getattr(self, k)
+        else:
+            d["values"] = list(self.values)
+        return d
+
+
+def _column_type(values: Sequence[Any]) -> str:
+    if all(isinstance(v, bool) for v in values):
+        return "bool"
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+        return "int64"
+    if all(_is_number(v) for v in values):
+        return "float64"
+    if all(isinstance(v, str) for v in values):
+        return "string"
+    return "json"
+
+
+@dataclass
+class Sweep:
+    """A validated, expanded sweep: its base scenario data, parameters and design.
+
+    Build with :func:`load_sweep`. ``design_values(case)`` gives a case's value
+    of every parameter; :meth:`chunk_task` the work of one chunk.
+    """
+
+    spec: SweepFile
+    source: str
+    scenario_source: str
+    base: dict
+    parameters: tuple[Parameter, ...]
+    scheme_names: tuple[str, ...]
+    metrics: tuple[str, ...]
+    samples: int
+    chunk_size: int
+    grid_values: tuple[tuple, ...]  # per grid point, the values of the grid parameters
+    random_values: np.ndarray  # (samples, n_random)
+    vessels_per_case: np.ndarray  # (n_cases,)
+    column_types: dict[str, str] = field(default_factory=dict)
+    fingerprint: str = ""
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def seed(self) -> int:
+        return self.spec.seed
+
+    @property
+    def grid_parameters(self) -> tuple[Parameter, ...]:
+        return tuple(p for p in self.parameters if p.kind != "random")
+
+    @property
+    def random_parameters(self) -> tuple[Parameter, ...]:
+        return tuple(p for p in self.parameters if p.kind == "random")
+
+    @property
+    def n_points(self) -> int:
+        return len(self.grid_values)
+
+    @property
+    def n_cases(self) -> int:
+        return self.n_points * self.samples
+
+    @property
+    def n_schemes(self) -> int:
+        return len(self.scheme_names)
+
+    @property
+    def n_runs(self) -> int:
+        return self.n_cases * self.n_schemes
+
+    @property
+    def n_chunks(self) -> int:
+        return -(-self.n_runs // self.chunk_size)
+
+    def chunk_runs(self, index: int) -> range:
+        start = index * self.chunk_size
+        return range(start, min(start + self.chunk_size, self.n_runs))
+
+    def chunk_rows(self, index: int) -> int:
+        """Rows of chunk ``index`` (one per run and vessel)."""
+        runs = self.chunk_runs(index)
+        cases = np.arange(runs.start, runs.stop) // self.n_schemes
+        return int(self.vessels_per_case[cases].sum())
+
+    def design_values(self, case: int) -> dict[str, Any]:
+        """The value of every parameter in case ``case`` (by column name)."""
+        point, sample = divmod(case, self.samples)
+        grid = iter(self.grid_values[point])
+        rand = iter(self.random_values[sample]) if self.random_values.size else iter(())
+        out = {}
+        for p in self.parameters:
+            out[p.name] = next(grid) if p.kind != "random" else float(next(rand))
+        return out
+
+    def case_data(self, case: int) -> dict:
+        """The scenario data of case ``case``: the base with the case's values applied."""
+        return _case_data(self.base, self._assignments(), self.design_values(case))
+
+    def scenario(self, case: int):
+        """The :class:`shoal.Scenario` of case ``case``."""
+        return resolve_data(self.case_data(case), self.scenario_source)
+
+    def _assignments(self) -> tuple:
+        return tuple((p.name, p.leaves, p.operation) for p in self.parameters)
+
+    def chunk_task(self, index: int, threads: int | None = None) -> ChunkTask:
+        runs = self.chunk_runs(index)
+        first, last = runs.start // self.n_schemes, (runs.stop - 1) // self.n_schemes
+        cases = []
+        for c in range(first, last + 1):
+            point, sample = divmod(c, self.samples)
+            values = self.design_values(c)
+            cases.append((c, point, sample, sample_seed(self.seed, sample), tuple(values.values())))
+        return ChunkTask(
+            index=index,
+            start=runs.start,
+            stop=runs.stop,
+            base=self.base,
+            source=self.scenario_source,
+            assignments=self._assignments(),
+            cases=tuple(cases),
+            n_schemes=self.n_schemes,
+            metrics=self.metrics,
+            columns=tuple(self.column_types.items()),
+            threads=threads,
+            fingerprint=self.fingerprint,
+        )
+
+    def describe(self) -> dict:
+        """The sweep as resolved (for ``_sweep.json``)."""
+        return {
+            "name": self.name,
+            "description": self.spec.description,
+            "source": self.source,
+            "scenario": self.spec.scenario,
+            "scenario_source": self.scenario_source,
+            "schemes": list(self.scheme_names),
+            "samples": self.samples,
+            "sampling": self.spec.sampling,
+            "seed": self.seed,
+            "n_points": self.n_points,
+            "n_cases": self.n_cases,
+            "n_runs": self.n_runs,
+            "chunk_size": self.chunk_size,
+            "n_chunks": self.n_chunks,
+            "parameters": [p.describe() for p in self.parameters],
+            "grid": [p.name for p in self.grid_parameters],
+            "random": [p.name for p in self.random_parameters],
+            "metrics": list(self.metrics),
+            "columns": dict(self.column_types),
+            "base_scenario": self.base,
+        }
+
+
+def _case_data(base: dict, assignments: Sequence, values: Mapping[str, Any]) -> dict:
+    data = copy.deepcopy(base)
+    for name, leaves, operation in assignments:
+        apply_value(data, leaves, values[name], operation)
+    data.setdefault("simulation", {})["record_interval"] = 0.0
+    return data
+
+
+# ---------------------------------------------------------------------------
+# Reading and checking a sweep file
+# ---------------------------------------------------------------------------
+
+
+def read_sweep(path: str | Path, text: str | None = None) -> SweepFile:
+    """Read and validate a sweep file's own fields (the scenario is checked by load_sweep)."""
+    source = str(path)
+    if text is None:
+        try:
+            text = Path(path).read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise SweepFileError(source, [("(file)", "no such file")]) from None
+        except IsADirectoryError:
+            raise SweepFileError(
+                source, [("(file)", "is a folder; expected a TOML file")]
+            ) from None
+        except UnicodeDecodeError as exc:
+            raise SweepFileError(source, [("(file)", f"not UTF-8 text ({exc.reason})")]) from None
+        except OSError as exc:
+            raise SweepFileError(source, [("(file)", exc.strerror or str(exc))]) from None
+    try:
+        data = tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, ValueError, RecursionError) as exc:
+        raise SweepFileError(source, [("(toml)", f"not valid TOML: {exc}")]) from None
+    try:
+        return SweepFile.model_validate(data)
+    except ValidationError as exc:
+        raise SweepFileError(source, _problems_from(exc)) from None
+
+
+_metric_cache: dict[int, tuple[str, ...]] = {}
+
+
+def metric_names(scenario=None) -> tuple[str, ...]:
+    """The metric columns of :func:`shoal.metrics_table` (identity columns left out)."""
+    from .metrics import metrics_table
+    from .simulation import METRIC_FIELDS, BatchResult, SimulationOptions
+
+    if scenario is None:
+        from .scenarios import paper_scenario
+
+        scenario = paper_scenario()
+    n_v = len(scenario.vessels)
+    if n_v in _metric_cache:
+        return _metric_cache[n_v]
+    run = scenario.run_for(scenario.schemes[0])
+    fake = BatchResult(
+        runs=[run],
+        options=SimulationOptions(record_interval=0),
+        time=np.zeros(0),
+        records=np.zeros((1, 0, n_v, 27)),
+        accumulators=np.ones((1, n_v, len(METRIC_FIELDS))),
+        status=np.zeros(1, dtype=np.int64),
+        failure=np.full((1, 9), np.nan),
+        wall_time=0.0,
+    )
+    cols = metrics_table(fake).columns
+    names = tuple(c for c in cols if c not in ("scheme", "run", "vessel", "diverged"))
+    _metric_cache[n_v] = names
+    return names
+
+
+def _scenario_file(ref: str, sweep_source: str) -> Path:
+    here = Path(sweep_source).parent
+    candidate = Path(ref) if Path(ref).is_absolute() else here / ref
+    if candidate.exists():
+        return candidate
+    return find_scenario(ref)
+
+
+def _overlaps(a: Trail, b: Trail) -> bool:
+    return a[: len(b)] == b or b[: len(a)] == a
+
+
+def _attribute(
+    exc: ScenarioFileError, owners: Sequence[tuple[str, Sequence[Trail]]], default: str
+) -> list[tuple[str, str]]:
+    """The loader's problems, each under the sweep-file field whose paths it concerns."""
+    out = []
+    for f, msg in exc.problems:
+        trail = tuple(f.split("."))
+        owner = next(
+            (name for name, leaves in owners if any(_overlaps(trail, leaf) for leaf in leaves)),
+            default,
+        )
+        out.append((owner, f"gives {exc.source}: {f}: {msg}"))
+    return out
+
+
+def _wrap_scenario_error(
+    exc: ScenarioFileError, field_name: str, prefix: str = ""
+) -> list[tuple[str, str]]:
+    return [(field_name, f"{prefix}{exc.source}: {f}: {m}") for f, m in exc.problems]
+
+
+def load_sweep(
+    path: str | Path,
+    *,
+    text: str | None = None,
+    samples: int | None = None,
+    chunk_size: int | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    check_cases: bool = True,
+) -> Sweep:
+    """Read, validate and expand a sweep file.
+
+    Args:
+        path: the sweep file (TOML).
+        text: its text, if not read from ``path``.
+        samples, chunk_size: replace the file's values.
+        overrides: more ``set`` entries (dotted scenario path -> value), applied last.
+        check_cases: resolve every case through the scenario loader now, so that a
+            value the loader rejects is reported before anything runs.
+
+    Raises:
+        SweepFileError: naming the file, each bad field and what is expected.
+    """
+    source = str(path)
+    spec = read_sweep(path, text)
+    problems: list[tuple[str, str]] = []
+
+    # --- base scenario
+    try:
+        scen_path = _scenario_file(spec.scenario, source)
+        base_spec = read_spec(scen_path)
+    except ScenarioFileError as exc:
+        raise SweepFileError(source, _wrap_scenario_error(exc, "scenario")) from None
+    scenario_source = str(scen_path)
+    data = base_spec.model_dump(mode="json", exclude_none=True)
+    if spec.schemes is not None:
+        data["schemes"] = copy.deepcopy(spec.schemes)
+    tree = _Tree(data, scenario_source)
+    try:  # the base file's own cross-field problems (a path with a gap, ...), or bad schemes
+        tree.resolved()
+    except ScenarioFileError as exc:
+        owners = [("schemes", [("schemes",)])] if spec.schemes is not None else []
+        raise SweepFileError(source, _attribute(exc, owners, "scenario")) from None
+
+    # --- fixed changes
+    sets = [(f"set.{k}", k, v) for k, v in _flatten(spec.set_)]
+    sets += [(f"--set {k}", k, v) for k, v in (overrides or {}).items()]
+    set_owners: list[tuple[str, list[Trail]]] = []
+    for where, key, value in sets:
+        if not re.match(_PATH_RE, key):
+            problems.append((where, "expected a dotted path such as simulation.t_end"))
+            continue
+        if key.split(".")[0] in ("schemes", "name"):
+            problems.append((where, f"{key} is not a value to set here; use the sweep's schemes"))
+            continue
+        try:
+            leaves = tree.leaves(key, need_value=False)
+            apply_value(tree.data, leaves, value, "set")
+            set_owners.append((where, leaves))
+        except _PathError as exc:
+            problems.append((where, str(exc)))
+        except ScenarioFileError as exc:  # an earlier entry broke the scenario
+            problems.extend(_attribute(exc, set_owners, where))
+            break
+        tree._resolved = None
+    if problems:
+        raise SweepFileError(source, problems)
+    try:
+        base_scenario = tree.resolved()
+    except ScenarioFileError as exc:
+        raise SweepFileError(source, _attribute(exc, set_owners, "set")) from None
+
+    # --- parameters
+    params: list[Parameter] = []
+    for i, ps in enumerate(spec.parameters):
+        at = f"parameters.{i + 1}"
+        if ps.path.split(".")[0] in ("schemes", "name"):
+            problems.append(
+                (
+                    f"{at}.path",
+                    f"{ps.path} cannot be varied; list the schemes in the sweep's schemes",
+                )
+            )
+            continue
+        try:
+            leaves = tree.leaves(
+                ps.path, need_value=ps.operation != "set", numeric_only=ps.operation != "set"
+            )
+        except _PathError as exc:
+            problems.append((f"{at}.path", str(exc)))
+            continue
+        except ScenarioFileError as exc:  # pragma: no cover (the base resolved above)
+            problems.extend(_wrap_scenario_error(exc, f"{at}.path"))
+            continue
+        try:  # a path to a key the scenario file does not have (a typo) shows here
+            tree._resolved = None
+            tree.resolved()
+        except ScenarioFileError as exc:
+            problems.extend(_attribute(exc, [(f"{at}.path", leaves)], f"{at}.path"))
+            continue
+        if ps.kind == "values":
+            values = tuple(ps.values)
+        elif ps.kind == "grid":
+            values = ps.grid.values()
+        else:
+            values = ()
+        if ps.operation != "set" and ps.kind != "random":
+            bad = [v for v in values if not (_is_number(v) or _is_numeric(v))]
+            if bad:
+                problems.append((f"{at}.values", f"{ps.operation} needs numbers; got {bad[0]!r}"))
+                continue
+        groups = (
+            [(".".join(t), (t,)) for t in leaves]
+            if ps.independent
+            else [(ps.name or ps.path, tuple(leaves))]
+        )
+        for name, group in groups:
+            params.append(
+                Parameter(
+                    name=name,
+                    path=ps.path,
+                    leaves=group,
+                    kind=ps.kind,
+                    operation=ps.operation,
+                    values=values,
+                    distribution=ps.distribution,
+                    low=ps.low,
+                    high=ps.high,
+                    mean=ps.mean,
+                    std=ps.std,
+                    field=at,
+                )
+            )
+    if problems:
+        raise SweepFileError(source, problems)
+    base_scenario = tree.resolved()
+
+    # --- names and overlaps
+    seen_names: dict[str, str] = {}
+    seen_leaves: dict[Trail, str] = {}
+    for p in params:
+        if p.name in IDENTITY_COLUMNS:
+            problems.append((f"{p.field}.name", f"{p.name!r} is a column of every result; rename"))
+        if p.name in seen_names and seen_names[p.name] != p.field:
+            problems.append(
+                (
+                    f"{p.field}.name",
+                    f"column {p.name!r} is also {seen_names[p.name]}; expected unique",
+                )
+            )
+        seen_names.setdefault(p.name, p.field)
+        for leaf in p.leaves:
+            for other, f in seen_leaves.items():
+                if f != p.field and (leaf[: len(other)] == other or other[: len(leaf)] == leaf):
+                    problems.append(
+                        (
+                            f"{p.field}.path",
+                            f"{_fmt(leaf)} is also varied by {f} ({_fmt(other)}); expected "
+                            "each value varied by one parameter",
+                        )
+                    )
+                    break
+            seen_leaves[leaf] = p.field
+    names = [p.name for p in params]
+
+    # --- samples
+    randoms = [p for p in params if p.kind == "random"]
+    n_samples = samples if samples is not None else spec.samples
+    if randoms and n_samples is None:
+        problems.append(("samples", f"required: {randoms[0].field} is random; how many draws?"))
+    if not randoms and n_samples is not None and n_samples > 1:
+        problems.append(
+            (
+                "samples",
+                f"{n_samples} samples would repeat identical runs: no parameter has a "
+                "distribution; expected 1 or none",
+            )
+        )
+    if samples is not None and samples < 1:
+        problems.append(("samples", f"expected at least 1, got {samples}"))
+    n_samples = n_samples or 1
+
+    # --- schemes and metrics
+    scheme_names = tuple(s.name for s in base_scenario.schemes)
+    available = metric_names(base_scenario)
+    if spec.metrics is not None:
+        for j, m in enumerate(spec.metrics):
+            if m not in available:
+                close = difflib.get_close_matches(m, available, n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                problems.append(
+                    (
+                        f"metrics.{j + 1}",
+                        f"unknown metric {m!r}{hint}; expected one of: " + ", ".join(available),
+                    )
+                )
+        clash = [m for m in spec.metrics if m in names]
+        for m in clash:
+            problems.append(("metrics", f"{m!r} is also a parameter's column name"))
+    metrics = tuple(spec.metrics) if spec.metrics is not None else available
+    size = chunk_size if chunk_size is not None else spec.chunk_size or DEFAULT_CHUNK_SIZE
+    if size < 1:
+        problems.append(("chunk_size", f"expected at least 1, got {size}"))
+
+    n_points = math.prod(len(p.values) for p in params if p.kind != "random")
+    n_runs = n_points * n_samples * len(scheme_names)
+    if n_runs > MAX_RUNS:
+        problems.append(("parameters", f"{n_runs:,} runs; expected at most {MAX_RUNS:,}"))
+    if problems:
+        raise SweepFileError(source, problems)
+
+    # --- design
+    grid_params = [p for p in params if p.kind != "random"]
+    grid_values = tuple(itertools.product(*(p.values for p in grid_params)))
+    u = _uniforms(spec.seed, n_samples, len(randoms), spec.sampling)
+    random_values = (
+        np.column_stack([p.from_uniform(u[:, j]) for j, p in enumerate(randoms)])
+        if randoms
+        else np.zeros((n_samples, 0))
+    )
+    sweep = Sweep(
+        spec=spec,
+        source=source,
+        scenario_source=scenario_source,
+        base=tree.data,
+        parameters=tuple(params),
+        scheme_names=scheme_names,
+        metrics=metrics,
+        samples=n_samples,
+        chunk_size=size,
+        grid_values=grid_values,
+        random_values=random_values,
+        vessels_per_case=np.full(n_points * n_samples, len(base_scenario.vessels)),
+    )
+    sweep.column_types = {
+        p.name: _column_type(list(p.values)) if p.kind != "random" else "float64" for p in params
+    }
+
+    # --- every case through the scenario loader
+    if check_cases:
+        _check_cases(sweep)
+    sweep.fingerprint = _fingerprint(sweep)
+    return sweep
+
+
+def _uniforms(seed: int, n: int, d: int, sampling: str) -> np.ndarray:
+    """(n, d) uniforms in [0, 1): per sample from its own seed, or a Latin hypercube."""
+    if d == 0:
+        return np.zeros((n, 0))
+    if sampling == "independent":
+        return np.stack([np.random.default_rng(sample_seed(seed, s)).random(d) for s in range(n)])
+    rng = np.random.default_rng([int(seed), _LHS_TAG, int(n)])
+    u = np.empty((n, d))
+    for j in range(d):
+        u[:, j] = (rng.permutation(n) + rng.random(n)) / n
+    return u
+
+
+def _check_cases(sweep: Sweep, max_problems: int = 5) -> None:
+    problems: list[tuple[str, str]] = []
+    bad = 0
+    assignments = sweep._assignments()
+    by_leaf = {leaf: p for p in sweep.parameters for leaf in p.leaves}
+    for case in range(sweep.n_cases):
+        values = sweep.design_values(case)
+        try:
+            data = _case_data(sweep.base, assignments, values)
+            scenario = resolve_data(data, sweep.scenario_source)
+        except _PathError as exc:
+            bad += 1
+            if len(problems) < max_problems:
+                problems.append(("parameters", f"case {case}: {exc}"))
+            continue
+        except ScenarioFileError as exc:
+            bad += 1
+            if len(problems) < max_problems:
+                point, sample = divmod(case, sweep.samples)
+                shown_owners = set()
+                for f, msg in exc.problems:
+                    trail = tuple(f.split("."))
+                    owner = next(
+                        (
+                            p
+                            for leaf, p in by_leaf.items()
+                            if trail[: len(leaf)] == leaf or leaf[: len(trail)] == trail
+                        ),
+                        None,
+                    )
+                    where = owner.field if owner else "parameters"
+                    if where in shown_owners:
+                        continue  # one line per parameter and case (not one per axis)
+                    shown_owners.add(where)
+                    shown = (
+                        f"{owner.name} = {values[owner.name]!r}"
+                        if owner
+                        else ", ".join(f"{k} = {v!r}" for k, v in values.items())
+                    )
+                    problems.append(
+                        (where, f"{shown} (grid point {point}, sample {sample}) gives {f}: {msg}")
+                    )
+            continue
+        names = tuple(s.name for s in scenario.schemes)
+        if names != sweep.scheme_names:  # pragma: no cover (schemes cannot be varied)
+            problems.append(("parameters", f"case {case} changes the schemes to {names}"))
+        sweep.vessels_per_case[case] = len(scenario.vessels)
+    if problems:
+        if bad > max_problems:
+            problems.append(("parameters", f"... {bad} of {sweep.n_cases} cases are bad in all"))
+        raise SweepFileError(sweep.source, problems)
+
+
+def _canonical(obj: Any) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
+
+
+def _fingerprint(sweep: Sweep) -> str:
+    h = hashlib.sha256()
+    h.update(FORMAT.encode())
+    h.update(
+        _canonical(
+            {
+                "base": sweep.base,
+                "parameters": [p.describe() for p in sweep.parameters],
+                "schemes": sweep.scheme_names,
+                "metrics": sweep.metrics,
+                "samples": sweep.samples,
+                "seed": sweep.seed,
+                "sampling": sweep.spec.sampling,
+                "n_runs": sweep.n_runs,
+            }
+        ).encode()
+    )
+    h.update(np.ascontiguousarray(sweep.random_values, dtype="<f8").tobytes())
+    return h.hexdigest()
+
+
+# ---------------------------------------------------------------------------
+# Running one chunk (anywhere: here, or on a Dask worker)
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ChunkTask:
+    """The work of one chunk, in plain data (pickled to Dask workers).
+
+    Attributes:
+        index: the chunk's number (its file name).
+        start, stop: its runs, ``range(start, stop)``.
+        base: the sweep's base scenario data.
+        source: the base scenario file (for messages).
+        assignments: per parameter ``(name, leaves, operation)``.
+        cases: per case ``(case, point, sample, seed, values)``, values in parameter order.
+        n_schemes: schemes per case.
+        metrics: metric columns to keep.
+        columns: ``(name, type)`` of the parameter columns.
+        threads: engine threads (None: all cores).
+        fingerprint: the sweep's fingerprint (stored in the file).
+    """
+
+    index: int
+    start: int
+    stop: int
+    base: dict
+    source: str
+    assignments: tuple
+    cases: tuple
+    n_schemes: int
+    metrics: tuple[str, ...]
+    columns: tuple[tuple[str, str], ...]
+    threads: int | None
+    fingerprint: str
+
+
+def _arrow_type(kind: str):
+    import pyarrow as pa
+
+    return {
+        "bool": pa.bool_(),
+        "int64": pa.int64(),
+        "float64": pa.float64(),
+        "string": pa.string(),
+        "json": pa.string(),
+    }[kind]
+
+
+def result_schema(columns: Sequence[tuple[str, str]], metrics: Sequence[str], meta: dict | None):
+    """The Arrow schema of a sweep's result rows."""
+    import pyarrow as pa
+
+    fields = [
+        pa.field("run", pa.int64()),
+        pa.field("point", pa.int64()),
+        pa.field("sample", pa.int64()),
+        pa.field("seed", pa.int64()),
+        pa.field("scheme", pa.string()),
+        pa.field("vessel", pa.int64()),
+        pa.field("diverged", pa.bool_()),
+        pa.field("diverged_at", pa.float64()),
+    ]
+    fields += [pa.field(name, _arrow_type(kind)) for name, kind in columns]
+    fields += [pa.field(m, pa.float64()) for m in metrics]
+    metadata = {_METADATA_KEY: json.dumps(meta).encode()} if meta else None
+    return pa.schema(fields, metadata=metadata)
+
+
+def run_chunk(task: ChunkTask):
+    """Simulate one chunk and return its rows as a :class:`pyarrow.Table`.
+
+    A pure function of the task: the same task gives the same table on any
+    machine, with any number of engine threads.
+    """
+    import pyarrow as pa
+
+    from .metrics import metrics_table
+    from .simulation import simulate
+
+    names = [name for name, _, _ in task.assignments]
+    by_case = {}
+    for case, point, sample, seed, values in task.cases:
+        vals = dict(zip(names, values, strict=True))
+        scenario = resolve_data(_case_data(task.base, task.assignments, vals), task.source)
+        by_case[case] = (point, sample, seed, vals, scenario)
+
+    # group the runs by simulation options (a sweep may vary dt or t_end)
+    groups: dict[Any, list[tuple[int, Any]]] = {}
+    for r in range(task.start, task.stop):
+        case, k = divmod(r, task.n_schemes)
+        scenario = by_case[case][4]
+        opts = dataclasses.replace(scenario.options, record_interval=0.0, threads=task.threads)
+        groups.setdefault(opts, []).append((r, scenario.run_for(scenario.schemes[k])))
+
+    parts = {}
+    for opts, items in groups.items():
+        result = simulate([run for _, run in items], opts)
+        mt = metrics_table(result)
+        for j, (r, _) in enumerate(items):
+            parts[r] = (mt[mt["run"] == j], float(result.failure[j, 0]))
+
+    cols: dict[str, list] = {c: [] for c in IDENTITY_COLUMNS}
+    kinds = dict(task.columns)
+    for name in kinds:
+        cols[name] = []
+    for m in task.metrics:
+        cols[m] = []
+    for r in range(task.start, task.stop):
+        case = r // task.n_schemes
+        point, sample, seed, vals, _ = by_case[case]
+        rows, t_fail = parts[r]
+        n = len(rows)
+        cols["run"] += [r] * n
+        cols["point"] += [point] * n
+        cols["sample"] += [sample] * n
+        cols["seed"] += [seed] * n
+        cols["scheme"] += rows["scheme"].tolist()
+        cols["vessel"] += rows["vessel"].astype(int).tolist()
+        diverged = rows["diverged"].astype(bool).tolist()
+        cols["diverged"] += diverged
+        cols["diverged_at"] += [t_fail if d else math.nan for d in diverged]
+        for name, kind in kinds.items():
+            v = vals[name]
+            cols[name] += [json.dumps(v) if kind == "json" else v] * n
+        for m in task.metrics:
+            cols[m] += rows[m].astype(float).tolist()
+    meta = {"fingerprint": task.fingerprint, "chunk": task.index, "runs": [task.start, task.stop]}
+    schema = result_schema(task.columns, task.metrics, meta)
+    return pa.Table.from_pydict(cols, schema=schema)
+
+
+def warm_worker() -> int:
+    """Import shoal and load its compiled kernels (run on each Dask worker first)."""
+    from .scenarios import paper_scenario
+    from .simulation import simulate
+
+    sc = paper_scenario()
+    simulate(sc.runs(), dataclasses.replace(sc.options, t_end=0.05, record_interval=0, threads=1))
+    return os.getpid()
+
+
+# ---------------------------------------------------------------------------
+# The results folder
+# ---------------------------------------------------------------------------
+
+
+def _chunk_path(folder: Path, index: int) -> Path:
+    return folder / f"chunk-{index:06d}.parquet"
+
+
+def _write_atomic(path: Path, write: Callable[[Path], None]) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        write(tmp)
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    try:  # make the rename itself durable
+        fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    except OSError:  # pragma: no cover (not every filesystem allows it)
+        pass
+
+
+def write_chunk(folder: Path, index: int, table) -> Path:
+    """Write one chunk's table as ``chunk-NNNNNN.parquet``, atomically (idempotent)."""
+    import pyarrow.parquet as pq
+
+    path = _chunk_path(folder, index)
+    _write_atomic(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
+    return path
+
+
+def read_manifest(folder: str | Path) -> dict:
+    """The ``_sweep.json`` of a results folder."""
+    path = Path(folder) / MANIFEST
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SweepResultsError(f"{folder}: not a sweep's results folder (no {MANIFEST})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise SweepResultsError(f"{path}: unreadable ({exc})") from None
+
+
+def _chunk_ok(path: Path, fingerprint: str, rows: int) -> bool:
+    import pyarrow.parquet as pq
+
+    try:
+        md = pq.read_metadata(path)
+        meta = json.loads(md.metadata[_METADATA_KEY]) if md.metadata else {}
+    except Exception:  # noqa: BLE001 (any unreadable file is simply not done)
+        return False
+    return meta.get("fingerprint") == fingerprint and md.num_rows == rows
+
+
+def _prepare_folder(sweep: Sweep, folder: Path, overwrite: bool) -> dict:
+    import shoal
+
+    manifest = {
+        "format": FORMAT,
+        "fingerprint": sweep.fingerprint,
+        "shoal_version": shoal.__version__,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        **sweep.describe(),
+        "sweep_file": _read_text(sweep.source),
+    }
+    if folder.exists():
+        old = None
+        if (folder / MANIFEST).exists():
+            old = read_manifest(folder)
+        elif any(folder.iterdir()):
+            raise SweepResultsError(
+                f"{folder}: exists and is not a sweep's results folder; expected an empty or "
+                "new folder (--output)"
+            )
+        if old is not None and overwrite:
+            _clear(folder)
+            old = None
+        if old is not None:
+            if old.get("fingerprint") != sweep.fingerprint:
+                raise SweepResultsError(
+                    f"{folder}: holds another sweep ({old.get('name')!r}, fingerprint "
+                    f"{str(old.get('fingerprint'))[:12]}, not {sweep.fingerprint[:12]}): the "
+                    "sweep file, its scenario or the sample count changed; use --overwrite to "
+                    "start again or --output for another folder"
+                )
+            if old.get("chunk_size") != sweep.chunk_size:
+                raise SweepResultsError(
+                    f"{folder}: was started with chunk_size {old.get('chunk_size')}, not "
+                    f"{sweep.chunk_size}; resume with --chunk-size {old.get('chunk_size')} "
+                    "(the numbers do not depend on it) or use --overwrite"
+                )
+            return old
+    folder.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(manifest, indent=1, default=str)
+    _write_atomic(folder / MANIFEST, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+    return manifest
+
+
+def _read_text(path: str) -> str | None:
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except OSError:
+        return None
+
+
+def _clear(folder: Path) -> None:
+    for item in folder.iterdir():
+        if item.is_dir() and item.name == "_summary":
+            shutil.rmtree(item)
+        elif item.name == MANIFEST or _CHUNK_RE.match(item.name) or item.name.endswith(".tmp"):
+            item.unlink()
+
+
+def _done_chunks(sweep: Sweep, folder: Path) -> set[int]:
+    for tmp in folder.glob(".chunk-*.tmp"):  # left by a process killed while writing
+        try:
+            tmp.unlink()
+        except OSError:  # pragma: no cover
+            pass
+    done = set()
+    for path in folder.iterdir():
+        m = _CHUNK_RE.match(path.name)
+        if not m:
+            continue
+        i = int(m.group(1))
+        if i < sweep.n_chunks and _chunk_ok(path, sweep.fingerprint, sweep.chunk_rows(i)):
+            done.add(i)
+    return done
+
+
+# ---------------------------------------------------------------------------
+# Running a sweep
+# ---------------------------------------------------------------------------
+
+
+@dataclass
+class SweepOutcome:
+    """What :func:`run_sweep` did.
+
+    Attributes:
+        folder: the results folder.
+        n_runs, n_chunks: the sweep's size.
+        chunks_before: chunks already there when it started (resumed).
+        chunks_run: chunks run by this call.
+        runs_run: runs simulated by this call.
+        wall_time: seconds from the first chunk started to the last one written (not
+            counting a cluster's start or shutdown).
+        startup_time: seconds spent starting or connecting to a cluster and loading the
+            compiled kernels on its workers.
+        executor: ``local``, ``local-cluster (N workers)`` or the scheduler address.
+    """
+
+    folder: Path
+    n_runs: int
+    n_chunks: int
+    chunks_before: int
+    chunks_run: int
+    runs_run: int
+    wall_time: float
+    startup_time: float
+    executor: str
+
+    @property
+    def complete(self) -> bool:
+        return self.chunks_before + self.chunks_run == self.n_chunks
+
+    @property
+    def runs_per_second(self) -> float:
+        return self.runs_run / self.wall_time if self.wall_time > 0 else math.nan
+
+
+def run_sweep(
+    sweep: Sweep,
+    folder: str | Path,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    client=None,
+    engine_threads: int | None = None,
+    overwrite: bool = False,
+    progress: bool = False,
+    console=None,
+    on_chunk: Callable[[int, int, int], None] | None = None,
+) -> SweepOutcome:
+    """Run every missing chunk of ``sweep`` into ``folder``.
+
+    Args:
+        sweep: from :func:`load_sweep`.
+        folder: the results folder (created; resumed if it holds this sweep).
+        scheduler: address of a Dask scheduler; the chunks run on its workers.
+        workers: start a local Dask cluster of this many worker processes.
+        client: a connected :class:`distributed.Client` to run on (left open); use it
+            rather than ``scheduler`` where the process already has a client.
+        engine_threads: engine threads per chunk (default: all cores here, 1 on Dask
+            workers, so that workers do not oversubscribe the cores).
+        overwrite: start again in a folder that holds another (or this) sweep.
+        progress: show a Rich progress bar (chunks done, runs/s, time left).
+        console: the Rich console of the progress bar.
+        on_chunk: called as ``on_chunk(index, chunks_done, n_chunks)`` after each chunk
+            is written.
+
+    Raises:
+        SweepResultsError: ``folder`` holds something else.
+    """
+    folder = Path(folder)
+    if sum(x is not None for x in (scheduler, workers, client)) > 1:
+        raise ValueError("give one of scheduler, workers or client")
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    _prepare_folder(sweep, folder, overwrite)
+    done = _done_chunks(sweep, folder)
+    todo = [i for i in range(sweep.n_chunks) if i not in done]
+    before = len(done)
+    state = {"chunks": before, "runs": 0, "t0": None, "t1": None}
+
+    bar = _ProgressBar(sweep, before, progress, console)
+
+    def finished(index: int, table) -> None:
+        write_chunk(folder, index, table)
+        state["chunks"] += 1
+        state["runs"] += len(sweep.chunk_runs(index))
+        bar.advance(state["runs"])
+        if on_chunk is not None:
+            on_chunk(index, state["chunks"], sweep.n_chunks)
+
+    t_start = time.perf_counter()
+    startup = 0.0
+    if scheduler is None and workers is None and client is None:
+        executor = "local"
+        with bar:
+            state["t0"] = bar.start()
+            for i in todo:
+                finished(i, run_chunk(sweep.chunk_task(i, engine_threads)))
+            state["t1"] = time.perf_counter()
+    else:
+        from distributed import Client, LocalCluster, as_completed
+
+        cluster = None
+        own_client = client is None
+        try:
+            if client is not None:
+                executor = str(client.scheduler.address)
+            elif workers is not None:
+                executor = f"local-cluster ({workers} worker{'s' * (workers != 1)})"
+                cluster = LocalCluster(
+                    n_workers=workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                    silence_logs=40,
+                )
+                client = Client(cluster)
+            else:
+                executor = scheduler
+                client = Client(scheduler, timeout="30s")
+            if todo:
+                client.run(warm_worker)
+            startup = time.perf_counter() - t_start
+            threads = engine_threads or 1
+            token = uuid.uuid4().hex[:8]
+            with bar:
+                state["t0"] = bar.start()
+                futures = [
+                    client.submit(
+                        run_chunk,
+                        sweep.chunk_task(i, threads),
+                        key=f"shoal-sweep-{sweep.fingerprint[:12]}-{token}-chunk-{i:06d}",
+                        pure=False,
+                        retries=2,
+                    )
+                    for i in todo
+                ]
+                index_of = {f.key: i for f, i in zip(futures, todo, strict=True)}
+                try:
+                    for fut in as_completed(futures):
+                        finished(index_of[fut.key], fut.result())
+                        fut.release()
+                    state["t1"] = time.perf_counter()
+                except BaseException:
+                    client.cancel(futures)
+                    raise
+        finally:
+            if own_client and client is not None:
+                client.close()
+            if cluster is not None:
+                cluster.close()
+    t0 = state["t0"] if state["t0"] is not None else t_start
+    t1 = state["t1"] if state["t1"] is not None else time.perf_counter()
+    return SweepOutcome(
+        folder=folder,
+        n_runs=sweep.n_runs,
+        n_chunks=sweep.n_chunks,
+        chunks_before=before,
+        chunks_run=state["chunks"] - before,
+        runs_run=state["runs"],
+        wall_time=t1 - t0,
+        startup_time=startup,
+        executor=executor,
+    )
+
+
+class _ProgressBar:
+    """Rich progress: chunks done, runs per second, time left (a no-op when disabled)."""
+
+    def __init__(self, sweep: Sweep, done: int, enabled: bool, console):
+        self.sweep = sweep
+        self.done = done
+        self.enabled = enabled
+        self.console = console
+        self.progress = None
+        self.task = None
+        self.t0 = 0.0
+
+    def __enter__(self):
+        if self.enabled:
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeElapsedColumn,
+                TimeRemainingColumn,
+            )
+
+            self.progress = Progress(
+                TextColumn("[bold]{task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("chunks"),
+                TextColumn("{task.fields[rate]}"),
+                TimeElapsedColumn(),
+                TextColumn("left"),
+                TimeRemainingColumn(),
+                console=self.console,
+            )
+            self.progress.__enter__()
+            self.task = self.progress.add_task(
+                self.sweep.name, total=self.sweep.n_chunks, completed=self.done, rate="- runs/s"
+            )
+        return self
+
+    def start(self) -> float:
+        self.t0 = time.perf_counter()
+        return self.t0
+
+    def advance(self, runs: int) -> None:
+        if self.progress is not None:
+            rate = runs / max(time.perf_counter() - self.t0, 1e-9)
+            self.progress.update(self.task, advance=1, rate=f"{rate:.1f} runs/s")
+
+    def __exit__(self, *exc):
+        if self.progress is not None:
+            self.progress.__exit__(*exc)
+        return False
+
+
+# ---------------------------------------------------------------------------
+# Reading and summarizing results
+# ---------------------------------------------------------------------------
+
+
+def chunk_files(folder: str | Path) -> list[Path]:
+    """The chunk files of a results folder, in chunk order."""
+    folder = Path(folder)
+    files = [p for p in folder.iterdir() if _CHUNK_RE.match(p.name)]
+    return sorted(files, key=lambda p: int(_CHUNK_RE.match(p.name).group(1)))
+
+
+def load_results(folder: str | Path):
+    """All rows of a results folder as a pandas DataFrame, sorted by run and vessel.
+
+    Raises :class:`SweepResultsError` for a folder without chunks or with a
+    run and vessel in two rows (which a sweep never writes).
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise SweepResultsError(f"{folder}: no such folder")
+    files = chunk_files(folder)
+    if not files:
+        raise SweepResultsError(f"{folder}: no results (no chunk-*.parquet files)")
+    table = pa.concat_tables([pq.read_table(p) for p in files])
+    df = table.to_pandas().sort_values(["run", "vessel"], kind="stable").reset_index(drop=True)
+    if df.duplicated(["run", "vessel"]).any():
+        dup = df[df.duplicated(["run", "vessel"], keep=False)].iloc[0]
+        raise SweepResultsError(
+            f"{folder}: run {dup['run']}, vessel {dup['vessel']} appears more than once"
+        )
+    return df
+
+
+def summarize(df, metrics: Sequence[str], by: Sequence[str] = ()):
+    """Per scheme (and ``by`` columns) and metric: n, mean, std, median, p5, p95, divergence.
+
+    Statistics are over the rows (runs x vessels) with a finite value; the
+    divergence rate is the share of runs that diverged.
+    """
+    import pandas as pd
+
+    keys = ["scheme", *by]
+    rows = []
+    order = list(dict.fromkeys(df["scheme"]))
+    for group, sub in df.groupby(keys, sort=False):
+        group = group if isinstance(group, tuple) else (group,)
+        runs = sub.drop_duplicates("run")
+        rate = float(runs["diverged"].mean()) if len(runs) else math.nan
+        for m in metrics:
+            x = sub[m].to_numpy(dtype=float)
+            x = x[np.isfinite(x)]
+            row = dict(zip(keys, group, strict=True))
+            row.update(
+                metric=m,
+                n=int(x.size),
+                mean=float(x.mean()) if x.size else math.nan,
+                std=float(x.std(ddof=1)) if x.size > 1 else math.nan,
+                median=float(np.median(x)) if x.size else math.nan,
+                p5=float(np.percentile(x, 5)) if x.size else math.nan,
+                p95=float(np.percentile(x, 95)) if x.size else math.nan,
+                runs=int(len(runs)),
+                divergence_rate=rate,
+            )
+            rows.append(row)
+    out = pd.DataFrame(rows)
+    if len(out):
+        out["_order"] = out["scheme"].map({s: i for i, s in enumerate(order)})
+        out = out.sort_values(["_order", *by], kind="stable").drop(columns="_order")
+    return out.reset_index(drop=True)
