@@ -683,13 +683,14 @@ def simulate(runs: Run | Sequence[Run], options: SimulationOptions | None = None
         groups.setdefault(key, []).append(i)
 
     old_threads = numba.get_num_threads()
-    if options.threads is not None:
-        numba.set_num_threads(min(options.threads, numba.config.NUMBA_NUM_THREADS))
+    threads = min(options.threads or numba.config.NUMBA_NUM_THREADS, numba.config.NUMBA_NUM_THREADS)
     wall = 0.0
     try:
         for idx in groups.values():
             grp = [runs[i] for i in idx]
             first = grp[0]
+            # no more threads than runs: an idle pool costs a single run ~50% here
+            numba.set_num_threads(max(1, min(threads, len(grp))))
             fns = _kernel_args(first.observer, first.controller)
             packed = _pack(grp)
             g_rec = np.empty((len(grp), n_rec, first.n_vessels, N_CHANNELS))
