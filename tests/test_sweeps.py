@@ -519,7 +519,7 @@ def test_folder_of_another_sweep_is_refused(files, tmp_path):
     run_sweep(load_sweep(files["grid"]), out)
     with pytest.raises(SweepResultsError, match="holds another sweep"):
         run_sweep(load_sweep(files["mc"]), out)
-    with pytest.raises(SweepResultsError, match="chunk_size 32, not 5"):
+    with pytest.raises(SweepResultsError, match="chunk_size 128, not 5"):
         run_sweep(load_sweep(files["grid"], chunk_size=5), out)
     other = tmp_path / "not-a-sweep"
     other.mkdir()

@@ -11,7 +11,7 @@ structure (the keys of :mod:`shoal.scenario_files`)::
     sampling = "independent"           # or "latin-hypercube" (all random parameters at once)
     seed = 2021
     metrics = ["iae_x", "iae_y"]       # columns of shoal.metrics_table to keep (default all)
-    chunk_size = 32                    # runs per engine call and per Parquet file
+    chunk_size = 128                   # runs per engine call and per Parquet file
 
     [set]                              # fixed changes to the scenario, by dotted path
     "simulation.t_end" = 60
@@ -133,7 +133,7 @@ __all__ = [
     "MAX_RUNS",
 ]
 
-DEFAULT_CHUNK_SIZE = 32
+DEFAULT_CHUNK_SIZE = 128
 """Runs per chunk unless the sweep file or the command says otherwise."""
 MAX_RUNS = 50_000_000
 """Most runs a sweep may ask for."""
