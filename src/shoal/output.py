@@ -261,9 +261,7 @@ def write_results(
     place at the end; an existing ``folder`` is replaced.
     """
     folder = Path(folder)
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.partial-", dir=folder.parent))
-    try:
+    with atomic_folder(folder) as tmp:
         ds = to_dataset(result)
         if ds.sizes["time"]:
             enc = {name: {"zlib": True, "complevel": 4} for name in CHANNELS}
@@ -281,10 +279,4 @@ def write_results(
         (tmp / "provenance.json").write_text(
             json.dumps(provenance(result, scenario, extra), indent=1)
         )
-        if folder.exists():
-            shutil.rmtree(folder)
-        tmp.rename(folder)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return folder
