@@ -70,16 +70,22 @@ def sc_prime(e, w, p):
 
 
 @kernel
+def _clip_pair(e, p):
+    """(clip(e, -p, p), 1 inside the band else 0): the CLIP kind."""
+    if e > p:
+        return p, 0.0
+    if e < -p:
+        return -p, 0.0
+    return e, 1.0
+
+
+@kernel
 def saturate(kind, e, w, p):
     """(S(e), S'(e)) for a :class:`SaturationKind` code ``kind``."""
     if kind == 1:
         return sc(e, w, p), sc_prime(e, w, p)
     if kind == 2:
-        if e > p:
-            return p, 0.0
-        if e < -p:
-            return -p, 0.0
-        return e, 1.0
+        return _clip_pair(e, p)
     return e, 1.0
 
 
@@ -99,11 +105,7 @@ def saturate_fast(kind, e, w, p, inv_pw):
         rs = 1.0 / _root(q)
         return math.copysign(min(w + (p - w) * (q * rs), p), e), rs * rs * rs
     if kind == 2:
-        if e > p:
-            return p, 0.0
-        if e < -p:
-            return -p, 0.0
-        return e, 1.0
+        return _clip_pair(e, p)
     return e, 1.0
 
 
