@@ -23,16 +23,17 @@ from typing import Annotated
 
 import numpy as np
 import typer
-from rich.console import Console
-from rich.markup import escape
 from rich.table import Table
+
+from .usertext import console as _console
+from .usertext import plain
 
 app = typer.Typer(
     help="shoal: simulate, compare and tune formation controllers for fleets of USVs.",
     no_args_is_help=True,
     add_completion=False,
 )
-console = Console(width=None if Console().is_terminal else 200)
+console = _console(200)  # emoji codes off: user text stays text (shoal.usertext)
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -55,7 +56,7 @@ def main() -> None:
 
 
 def _bad_input(message: str) -> typer.Exit:
-    console.print(f"[red]bad input:[/red] {escape(message)}")
+    console.print(f"[red]bad input:[/red] {plain(message)}")
     return typer.Exit(EXIT_BAD_INPUT)
 
 
@@ -68,11 +69,11 @@ def _load_spec(file: str | None, overrides: dict | None = None):
         spec = read_spec(path, overrides=overrides)
         scenario = resolve(spec, str(path))
     except ScenarioFileError as exc:
-        console.print(f"[red]bad input:[/red] {escape(str(exc))}")
+        console.print(f"[red]bad input:[/red] {plain(str(exc))}")
         if overrides:
             console.print(
                 "(command-line options set: "
-                + escape(", ".join(f"{k} = {v!r}" for k, v in overrides.items() if v is not None))
+                + plain(", ".join(f"{k} = {v!r}" for k, v in overrides.items() if v is not None))
                 + ")"
             )
         raise typer.Exit(EXIT_BAD_INPUT) from None
@@ -121,7 +122,7 @@ def _simulate(runs, options, what: str):
             )
             prog.start()
             state["progress"] = prog
-            state["task"] = prog.add_task(what, total=total, completed=done)
+            state["task"] = prog.add_task(plain(what), total=total, completed=done)
         elif prog is not None:
             prog.update(state["task"], completed=done)
 
@@ -232,7 +233,7 @@ def run(
     t_load = time.perf_counter() - t_load
 
     console.print(
-        f"scenario [bold]{escape(scenario.name)}[/bold] ({escape(str(path))}): "
+        f"scenario [bold]{plain(scenario.name)}[/bold] ({plain(str(path))}): "
         f"{len(scenario.schemes)} schemes x {len(scenario.vessels)} vessels, "
         f"{options.n_steps} RK4 steps of {options.dt:g} s"
     )
@@ -240,7 +241,7 @@ def run(
     try:
         result = _simulate(scenario.runs(), options, "simulating")
     except Exception as exc:  # a failure inside the engine
-        console.print(f"[red]FAILED[/red]: {escape(type(exc).__name__)}: {escape(str(exc))}")
+        console.print(f"[red]FAILED[/red]: {plain(type(exc).__name__)}: {plain(str(exc))}")
         raise typer.Exit(EXIT_FAILED) from None
     t_sim = time.perf_counter() - t0
     console.print(
@@ -249,7 +250,7 @@ def run(
         f"(wall {t_sim:.2f} s incl. any compilation)"
     )
     for i in np.flatnonzero(result.diverged):
-        console.print(f"[red]DIVERGED[/red] {escape(result.failure_message(i))}")
+        console.print(f"[red]DIVERGED[/red] {plain(result.failure_message(i))}")
 
     paper_set = _is_paper_set(scenario)
     mt = metrics_table(result)
@@ -279,7 +280,7 @@ def run(
     }
     folder = output if output is not None else Path("shoal-results") / scenario.name
     folder = write_results(result, folder, scenario, extra=extra)
-    console.print(f"results written to [bold]{escape(str(folder))}[/bold]")
+    console.print(f"results written to [bold]{plain(str(folder))}[/bold]")
     if plot or report:
         from .output import load_results
 
@@ -288,11 +289,11 @@ def run(
             from .plots import plot_results
 
             files = plot_results(res)
-            console.print(f"{len(files)} figures written to {escape(str(files[0].parent))}")
+            console.print(f"{len(files)} figures written to {plain(str(files[0].parent))}")
         if report:
             from .report import write_report
 
-            console.print(f"report written to {escape(str(write_report(res)))}")
+            console.print(f"report written to {plain(str(write_report(res)))}")
     if result.diverged.any():
         raise typer.Exit(EXIT_FAILED)
 
@@ -305,9 +306,9 @@ def validate(
     spec, scenario, path = _load_spec(file)
     o = scenario.options
     console.print(
-        f"[green]valid[/green]: {escape(str(path))}: scenario {escape(scenario.name)!r}, "
+        f"[green]valid[/green]: {plain(str(path))}: scenario {plain(repr(scenario.name))}, "
         f"{len(scenario.vessels)} vessels, schemes "
-        f"{escape(', '.join(s.name for s in scenario.schemes))}, "
+        f"{plain(', '.join(s.name for s in scenario.schemes))}, "
         f"path {scenario.path.length:.1f} m in {len(scenario.path.segments)} segments, "
         f"t_end {o.t_end:g} s, {o.n_steps} steps of {o.dt:g} s"
     )
@@ -327,17 +328,17 @@ def scenarios() -> None:
             spec = read_spec(path)
             sc = resolve(spec, str(path))
         except ScenarioFileError as exc:
-            table.add_row(name, "-", "-", "-", "-", f"[red]invalid[/red]: {escape(str(exc))}")
+            table.add_row(plain(name), "-", "-", "-", "-", f"[red]invalid[/red]: {plain(exc)}")
             continue
         desc = spec.description if len(spec.description) <= 70 else spec.description[:67] + "..."
         table.add_row(
-            name, str(len(sc.vessels)), ", ".join(s.name for s in sc.schemes),
+            plain(name), str(len(sc.vessels)), plain(", ".join(s.name for s in sc.schemes)),
             f"{sc.path.length:.0f} m, {len(sc.path.segments)} segments",
-            f"{sc.options.t_end:.1f}", escape(desc[:90]),
+            f"{sc.options.t_end:.1f}", plain(desc[:90]),
         )  # fmt: skip
     console.print(table)
     if files:
-        console.print(f"in {escape(str(next(iter(files.values())).parent))}")
+        console.print(f"in {plain(str(next(iter(files.values())).parent))}")
 
 
 @app.command()
@@ -402,9 +403,9 @@ def plot_cmd(
     except ValueError as exc:
         raise _bad_input(str(exc)) from None
     for msg in res.diverged().values():
-        console.print(f"[red]DIVERGED[/red] (not plotted) {escape(msg)}")
+        console.print(f"[red]DIVERGED[/red] (not plotted) {plain(msg)}")
     for f in files:
-        console.print(escape(str(f)))
+        console.print(plain(str(f)))
 
 
 @app.command("report")
@@ -427,8 +428,8 @@ def report_cmd(
         raise _bad_input(str(exc)) from None
     for c in claim_checks(res):
         mark = {True: "[green]PASS[/green]", False: "[red]FAIL[/red]", None: "n/a "}[c.passed]
-        console.print(f"{mark} {escape(c.claim)}: {escape(c.measured)}")
-    console.print(f"report written to [bold]{escape(str(path))}[/bold]")
+        console.print(f"{mark} {plain(c.claim)}: {plain(c.measured)}")
+    console.print(f"report written to [bold]{plain(str(path))}[/bold]")
 
 
 @app.command("animate")
@@ -454,7 +455,7 @@ def animate_cmd(
     except ValueError as exc:
         raise _bad_input(str(exc)) from None
     for f in files:
-        console.print(escape(str(f)))
+        console.print(plain(str(f)))
 
 
 def _fmt(v: float) -> str:
@@ -468,7 +469,7 @@ def _pct(v: float) -> str:
 
 
 def _print_table3(t3, reading: str) -> None:
-    table = Table(title=f"Table 3: ours / paper (baseline reading: {reading})")
+    table = Table(title=f"Table 3: ours / paper (baseline reading: {plain(reading)})")
     table.add_column("error")
     table.add_column("method")
     for s in ("SC-ESO", "ESO", "HGO", "none"):
@@ -479,11 +480,11 @@ def _print_table3(t3, reading: str) -> None:
     for _, values in t3.iterrows():
         rel = values["SC-ESO vs paper"]
         table.add_row(
-            values["error"],
-            values["method"],
+            plain(values["error"]),
+            plain(values["method"]),
             *[f"{_fmt(values[s])} / {_fmt(values['paper ' + s])}" for s in schemes],
             f"{rel:+.1%}" if np.isfinite(rel) else "-",
-            f"{values['ours order']} | {values['paper order']}",
+            plain(f"{values['ours order']} | {values['paper order']}"),
         )
     console.print(table)
     best = int(t3["SC-ESO best"].sum())
@@ -501,7 +502,7 @@ def _print_checks(mt, result) -> None:
         lim = "/".join(_fmt(r[f"tau_max_{c}"]) for c in "uvr")
         sat = "/".join(f"{100 * r[f'saturated_fraction_{c}']:.0f}" for c in "uvr")
         table.add_row(
-            r["scheme"], str(r["vessel"]), f"{peak} ({lim})", sat,
+            plain(r["scheme"]), str(r["vessel"]), f"{peak} ({lim})", sat,
             _fmt(r["time_to_formation"]), _fmt(r["min_distance"]),
             _pct(r["est_fraction_below_after"]),
         )  # fmt: skip
@@ -540,8 +541,8 @@ def _print_readings(scenario, chosen: str, options) -> None:
     for i, (reading, name) in enumerate(labels):
         rows = mt[mt["run"] == i]
         table.add_row(
-            reading + (" (shown above)" if reading == chosen else ""),
-            name,
+            plain(reading + (" (shown above)" if reading == chosen else "")),
+            plain(name),
             "/".join(_fmt(v) for v in rows["iae_y"]),
             "/".join(_fmt(v) for v in rows["iae_x"]),
             "/".join(f"{100 * v:.0f}" for v in rows["saturated_fraction_v"]),

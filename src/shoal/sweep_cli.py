@@ -12,12 +12,14 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 from rich.table import Table
+
+from .usertext import console as _console
+from .usertext import plain
 
 __all__ = ["sweep", "summarize", "register", "DEFAULT_FIGURE_METRICS"]
 
-console = Console(width=None if Console().is_terminal else 160)
+console = _console(160)  # emoji codes off: user text stays text (shoal.usertext)
 
 DEFAULT_FIGURE_METRICS = (
     "iae_x", "iae_y", "iae_ve", "iae_position", "rmse_integral_y", "time_to_formation",
@@ -52,7 +54,7 @@ def sweep(
     file: Annotated[Path, typer.Argument(help="A sweep file (TOML).", show_default=False)],
     output: Annotated[
         Path | None,
-        typer.Option(help="Results folder [default: shoal-results/sweeps/<name>]."),
+        typer.Option(help="Results folder (default: shoal-results/sweeps/<name>)."),
     ] = None,
     scheduler: Annotated[
         str | None,
@@ -63,7 +65,7 @@ def sweep(
         typer.Option(help="Start a local Dask cluster of N worker processes, 1 thread each."),
     ] = None,
     chunk_size: Annotated[
-        int | None, typer.Option(help="Runs per chunk [default: the file's, else 32].")
+        int | None, typer.Option(help="Runs per chunk (default: the file's, else 128).")
     ] = None,
     samples: Annotated[
         int | None, typer.Option(help="Monte-Carlo samples (replaces the file's).")
@@ -77,7 +79,7 @@ def sweep(
     ] = None,
     engine_threads: Annotated[
         int | None,
-        typer.Option(help="Engine threads per chunk [default: all cores here, 1 on workers]."),
+        typer.Option(help="Engine threads per chunk (default: all cores here, 1 on workers)."),
     ] = None,
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Start again if the folder holds results.")
@@ -102,14 +104,14 @@ def sweep(
         overrides = _parse_set(set_)
         sw = load_sweep(file, samples=samples, chunk_size=chunk_size, overrides=overrides)
     except (SweepFileError, typer.BadParameter) as exc:
-        console.print(f"[red]bad sweep file:[/red] {exc}", highlight=False)
+        console.print(f"[red]bad sweep file:[/red] {plain(exc)}", highlight=False)
         raise typer.Exit(2) from None
     folder = output or Path("shoal-results") / "sweeps" / sw.name
     console.print(
-        f"sweep [bold]{sw.name}[/bold]: {sw.n_runs:,} runs = {sw.n_points:,} grid point"
+        f"sweep [bold]{plain(sw.name)}[/bold]: {sw.n_runs:,} runs = {sw.n_points:,} grid point"
         f"{'s' * (sw.n_points != 1)} x {sw.samples:,} sample{'s' * (sw.samples != 1)} x "
-        f"{sw.n_schemes} scheme{'s' * (sw.n_schemes != 1)} ({', '.join(sw.scheme_names)}); "
-        f"{sw.n_chunks:,} chunks of {sw.chunk_size}; results in {folder}",
+        f"{sw.n_schemes} scheme{'s' * (sw.n_schemes != 1)} ({plain(', '.join(sw.scheme_names))}); "
+        f"{sw.n_chunks:,} chunks of {sw.chunk_size}; results in {plain(folder)}",
         highlight=False,
     )
     if check:
@@ -127,21 +129,21 @@ def sweep(
             console=console,
         )
     except SweepResultsError as exc:
-        console.print(f"[red]bad output folder:[/red] {exc}", highlight=False)
+        console.print(f"[red]bad output folder:[/red] {plain(exc)}", highlight=False)
         raise typer.Exit(2) from None
     except KeyboardInterrupt:
         from .sweeps import chunk_files
 
         n = len(chunk_files(folder)) if folder.exists() else 0
         console.print(
-            f"[yellow]interrupted[/yellow]: {n} of {sw.n_chunks} chunks are in {folder}; run "
-            "the same command again to finish the rest"
+            f"[yellow]interrupted[/yellow]: {n} of {sw.n_chunks} chunks are in {plain(folder)}; "
+            "run the same command again to finish the rest"
         )
         raise typer.Exit(130) from None
     except Exception as exc:  # noqa: BLE001 (a cluster, a worker or a chunk failed)
         console.print(
-            f"[red]failed:[/red] {type(exc).__name__}: {exc}\nthe chunks finished so far are "
-            f"kept in {folder}; run the same command again to go on",
+            f"[red]failed:[/red] {type(exc).__name__}: {plain(exc)}\nthe chunks finished so far "
+            f"are kept in {plain(folder)}; run the same command again to go on",
             highlight=False,
         )
         raise typer.Exit(1) from None
@@ -161,9 +163,9 @@ def sweep(
     counts = runs.groupby("scheme", sort=False)["diverged"].agg(["sum", "count"])
     console.print(
         "diverged runs: "
-        + ", ".join(f"{s} {int(r['sum'])}/{int(r['count'])}" for s, r in counts.iterrows())
+        + ", ".join(f"{plain(s)} {int(r['sum'])}/{int(r['count'])}" for s, r in counts.iterrows())
     )
-    console.print(f"results in [bold]{folder}[/bold]; next: shoal summarize {folder}")
+    console.print(f"results in [bold]{plain(folder)}[/bold]; next: shoal summarize {plain(folder)}")
 
 
 def _print_plan(sw) -> None:
@@ -181,19 +183,22 @@ def _print_plan(sw) -> None:
         else:
             shown = ", ".join(_fmt(v) if isinstance(v, float) else repr(v) for v in p.values[:6])
             what = f"{len(p.values)}: {shown}" + (" ..." if len(p.values) > 6 else "")
-        table.add_row(p.name, p.path, p.kind, p.operation, what)
+        table.add_row(*(plain(c) for c in (p.name, p.path, p.kind, p.operation, what)))
     console.print(table)
-    console.print(f"sampling: {sw.spec.sampling}, seed {sw.seed}; metrics: {', '.join(sw.metrics)}")
+    console.print(
+        f"sampling: {plain(sw.spec.sampling)}, seed {sw.seed}; "
+        f"metrics: {plain(', '.join(sw.metrics))}"
+    )
 
 
 def summarize(
     results: Annotated[Path, typer.Argument(help="A sweep's results folder.", show_default=False)],
     output: Annotated[
-        Path | None, typer.Option(help="Where to write summary.csv and figures [RESULTS/_summary].")
+        Path | None, typer.Option(help="Where to write summary.csv and figures (RESULTS/_summary).")
     ] = None,
     metric: Annotated[
         list[str] | None,
-        typer.Option(help="A metric to show and plot (repeat) [default: the sweep's, up to six]."),
+        typer.Option(help="A metric to show and plot (repeat) (default: the sweep's, up to six)."),
     ] = None,
     by: Annotated[
         list[str] | None,
@@ -209,7 +214,7 @@ def summarize(
         manifest = read_manifest(results)
         df = load_results(results)
     except SweepResultsError as exc:
-        console.print(f"[red]bad results folder:[/red] {exc}", highlight=False)
+        console.print(f"[red]bad results folder:[/red] {plain(exc)}", highlight=False)
         raise typer.Exit(2) from None
     kept = list(manifest.get("metrics", []))
     chosen = list(metric or [])
@@ -218,8 +223,8 @@ def summarize(
     if unknown or missing_by:
         what = unknown + missing_by
         console.print(
-            f"[red]bad input:[/red] not a column of these results: {', '.join(what)}; "
-            f"metrics: {', '.join(kept)}",
+            f"[red]bad input:[/red] not a column of these results: {plain(', '.join(what))}; "
+            f"metrics: {plain(', '.join(kept))}",
             highlight=False,
         )
         raise typer.Exit(2)
@@ -238,25 +243,27 @@ def summarize(
     stats.to_csv(out / "summary.csv", index=False)
 
     table = Table(
-        title=f"{manifest.get('name')}: {df['run'].nunique():,} runs, rows = runs x vessels"
+        title=f"{plain(manifest.get('name'))}: {df['run'].nunique():,} runs, rows = runs x vessels"
     )
     cols = ["scheme", *(by or []), "metric", "n", "mean", "std", "median", "p5", "p95", "diverged"]
     for c in cols:
-        table.add_column(c, justify="left" if c in ("scheme", "metric", *(by or [])) else "right")
+        table.add_column(
+            plain(c), justify="left" if c in ("scheme", "metric", *(by or [])) else "right"
+        )
     shown = stats[stats["metric"].isin(chosen)]
     for _, r in shown.iterrows():
         table.add_row(
-            str(r["scheme"]), *[str(r[b]) for b in by or []], r["metric"], str(r["n"]),
+            plain(r["scheme"]), *[plain(r[b]) for b in by or []], plain(r["metric"]), str(r["n"]),
             *[_fmt(r[k]) for k in ("mean", "std", "median", "p5", "p95")],
             f"{100 * r['divergence_rate']:.1f}%",
         )  # fmt: skip
     console.print(table)
-    console.print(f"all {len(kept)} metrics in [bold]{out / 'summary.csv'}[/bold]")
+    console.print(f"all {len(kept)} metrics in [bold]{plain(out / 'summary.csv')}[/bold]")
     if figures:
         from .sweep_plots import write_figures
 
         for path in write_figures(df, manifest, out, chosen):
-            console.print(f"figure: {path}")
+            console.print(f"figure: {plain(path)}")
 
 
 def register(app: typer.Typer) -> None:

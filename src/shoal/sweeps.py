@@ -1758,9 +1758,12 @@ class _ProgressBar:
                 console=self.console,
             )
             self.progress.__enter__()
-            self.task = self.progress.add_task(
-                self.sweep.name, total=self.sweep.n_chunks, completed=self.done, rate="- runs/s"
-            )
+            from .usertext import plain
+
+            self.task = self.progress.add_task(  # the description is markup: the name is text
+                plain(self.sweep.name), total=self.sweep.n_chunks, completed=self.done,
+                rate="- runs/s",
+            )  # fmt: skip
         return self
 
     def start(self) -> float:
