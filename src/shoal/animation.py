@@ -24,6 +24,7 @@ from matplotlib.patches import Polygon  # noqa: E402
 
 from .output import Results  # noqa: E402
 from .plots import _VESSEL_COLOURS, _ok_schemes, leader_track, main_scheme  # noqa: E402
+from .usertext import figure_text, mathtext_safe  # noqa: E402
 
 __all__ = ["animate_results", "hull_outline", "ffmpeg_available", "ANIMATION_FORMATS"]
 
@@ -67,6 +68,11 @@ def animate_results(
         fps, frames, dpi: frames per second, number of frames, resolution.
         trail: length of the wakes drawn (s).
     """
+    with figure_text():  # no LaTeX, whatever the user's matplotlibrc says
+        return _animate(results, folder, scheme, fmt, fps, frames, dpi, trail)
+
+
+def _animate(results, folder, scheme, fmt, fps, frames, dpi, trail) -> list[Path]:
     if fmt not in ANIMATION_FORMATS:
         raise ValueError(f"unknown animation format {fmt!r}; expected one of {ANIMATION_FORMATS}")
     if fmt == "mp4" and not ffmpeg_available():
@@ -120,7 +126,7 @@ def animate_results(
         (d,) = ax.plot([], [], "o", mfc="none", mec=c, ms=6)
         targets.append(d)
     clock = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=9)
-    ax.set_title(f"{results.name}: {main} (hulls not to scale)", fontsize=10)
+    ax.set_title(mathtext_safe(f"{results.name}: {main} (hulls not to scale)"), fontsize=10)
     ax.legend(fontsize=7, loc="lower right")
     n_trail = max(1, int(round(trail / max(t[1] - t[0], 1e-9))))
 

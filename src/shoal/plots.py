@@ -42,6 +42,7 @@ import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from .output import Results, atomic_folder  # noqa: E402
+from .usertext import figure_text, mathtext_safe  # noqa: E402
 
 __all__ = [
     "SCHEME_COLOURS",
@@ -145,12 +146,17 @@ def _divergence_note(results: Results, skipped: list[str]) -> str:
 
 
 def _finish(fig: Figure, title: str, note: str = "") -> None:
-    fig.suptitle(title + (f"\n{note}" if note else ""), fontsize=11)
+    fig.suptitle(mathtext_safe(title + (f"\n{note}" if note else "")), fontsize=11)
 
 
-def _top_legend(fig: Figure, ax) -> None:
-    """One legend for the figure, below the panels (from ``ax``'s lines)."""
-    handles, labels = ax.get_legend_handles_labels()
+def _top_legend(fig: Figure, ax, handles=None, labels=None) -> None:
+    """One legend for the figure, below the panels (from ``ax``'s lines, or those given).
+
+    Give ``handles`` and ``labels`` for labels made of user text: matplotlib
+    leaves out of ``get_legend_handles_labels`` every label that starts with "_".
+    """
+    if handles is None:
+        handles, labels = ax.get_legend_handles_labels()
     if handles:
         fig.legend(
             handles,
@@ -260,7 +266,7 @@ def _fig_compare(results: Results, colours) -> FigureOut:
             ax.text(
                 0.5,
                 0.5,
-                f"{name}: diverged\n(not plotted)",
+                mathtext_safe(f"{name}: diverged\n(not plotted)"),
                 transform=ax.transAxes,
                 ha="center",
                 va="center",
@@ -278,7 +284,7 @@ def _fig_compare(results: Results, colours) -> FigureOut:
                     label=f"vessel {v + 1}",
                 )
                 ax.plot(eta[0, v, 0], eta[0, v, 1], "o", color=colours[name], ms=4, mfc="none")
-        ax.set_title(name, color=colours[name], fontsize=10, fontweight="bold")
+        ax.set_title(mathtext_safe(name), color=colours[name], fontsize=10, fontweight="bold")
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
         ax.set_aspect("equal", adjustable="datalim")
@@ -311,6 +317,7 @@ def _fig_errors(results, colours, number, stem, what) -> FigureOut:
         "x": ("x_e", "m", 1.0),
         "ve": ("|v_e|", "m/s, rad/s", 0.1),
     }[what]
+    handles = []
     for v in range(n_v):
         ax = axes[v, 0]
         series = []
@@ -321,12 +328,14 @@ def _fig_errors(results, colours, number, stem, what) -> FigureOut:
             else:
                 y = _var(results, "eta_e", name)[:, v, "xy".index(what)]
             series.append(y)
-            ax.plot(t, y, color=colours[name], lw=1.1, label=name)
+            (line,) = ax.plot(t, y, color=colours[name], lw=1.1, label=mathtext_safe(name))
+            if v == 0:
+                handles.append(line)
         log = _symlog_if_wide(ax, series, linthresh)
         ax.set_ylabel(f"{label}{v + 1} ({unit})" + ("\nsymlog" if log else ""), fontsize=9)
         ax.axhline(0, color="k", lw=0.5)
         ax.grid(alpha=0.3)
-    _top_legend(fig, axes[0, 0])
+    _top_legend(fig, axes[0, 0], handles, [h.get_label() for h in handles])
     axes[-1, 0].set_xlabel("time (s)")
     desc = {"y": "y position error", "x": "x position error", "ve": "total velocity error"}[what]
     title = f"{desc.capitalize()} of each vessel, every scheme"
@@ -395,7 +404,8 @@ def _fig_disturbance(results, scheme, colour, v) -> FigureOut:
     for j in range(3):
         ax = axes[j]
         ax.plot(t, th[:, j], color="k", lw=1.0, label="true theta")
-        ax.plot(t, thh[:, j], color=colour, lw=1.0, ls="--", label=f"estimate ({scheme})")
+        est = mathtext_safe(f"estimate ({scheme})")
+        ax.plot(t, thh[:, j], color=colour, lw=1.0, ls="--", label=est)
         lo, hi = np.nanpercentile(th[:, j], [0.5, 99.5])
         pad = 0.25 * max(hi - lo, 1e-3)
         ax.set_ylim(lo - pad, hi + pad)
@@ -427,7 +437,7 @@ def _fig_norms(results, scheme, colour) -> FigureOut:
         a = np.linalg.norm(th[:, v], axis=1)
         b = np.linalg.norm(thh[:, v], axis=1)
         ax.plot(t, a, color="k", lw=1.0, label="|theta| (true)")
-        ax.plot(t, b, color=colour, lw=1.0, ls="--", label=f"|theta_hat| ({scheme})")
+        ax.plot(t, b, color=colour, lw=1.0, ls="--", label=mathtext_safe(f"|theta_hat| ({scheme})"))
         ax.set_ylim(0, 1.25 * np.nanpercentile(a, 99.5) + 1e-6)
         ax.set_ylabel(f"vessel {v + 1}\n(N, N m)", fontsize=9)
         ax.grid(alpha=0.3)
@@ -509,28 +519,33 @@ def make_figures(
     colours = scheme_colours(names)
     main = main_scheme(results, scheme)
     ok = _ok_schemes(results)
+    builds = []  # made one at a time, so that only one figure is open per step
     if main is not None and main in ok:
-        yield _fig_formation(results, main, formation_every)
-    yield _fig_compare(results, colours)
+        builds.append(lambda: _fig_formation(results, main, formation_every))
+    builds.append(lambda: _fig_compare(results, colours))
     if ok:
-        yield _fig_errors(results, colours, "6", "fig06_y_errors", "y")
-        yield _fig_errors(results, colours, "7", "fig07_x_errors", "x")
-        yield _fig_errors(results, colours, "8", "fig08_velocity_errors", "ve")
-    if main is None or main not in ok:
-        return
-    c = colours[main]
-    yield _fig_forces(results, main, c, (0, 1), "9", "fig09_surge_sway_forces")
-    yield _fig_forces(results, main, c, (2,), "10", "fig10_yaw_torque")
-    for v in range(results.dataset.sizes["vessel"]):
-        yield _fig_disturbance(results, main, c, v)
-    yield _fig_norms(results, main, c)
-    yield _fig_est_errors(results, main, c)
+        for number, stem, what in (("6", "fig06_y_errors", "y"), ("7", "fig07_x_errors", "x"),
+                                   ("8", "fig08_velocity_errors", "ve")):  # fmt: skip
+            builds.append(lambda a=(number, stem, what): _fig_errors(results, colours, *a))
+    if main is not None and main in ok:
+        c = colours[main]
+        builds.append(lambda: _fig_forces(results, main, c, (0, 1), "9", "fig09_surge_sway_forces"))
+        builds.append(lambda: _fig_forces(results, main, c, (2,), "10", "fig10_yaw_torque"))
+        for v in range(results.dataset.sizes["vessel"]):
+            builds.append(lambda v=v: _fig_disturbance(results, main, c, v))
+        builds.append(lambda: _fig_norms(results, main, c))
+        builds.append(lambda: _fig_est_errors(results, main, c))
+    for build in builds:
+        with figure_text():  # no LaTeX, whatever the user's matplotlibrc says
+            fo = build()
+        yield fo
 
 
 def figure_png(fig: Figure, dpi: int = 110) -> bytes:
     """The figure as PNG bytes."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
+    with figure_text():  # tick labels are made when drawn
+        fig.savefig(buf, format="png", dpi=dpi)
     return buf.getvalue()
 
 
@@ -557,7 +572,8 @@ def plot_results(
         for fo in make_figures(results, scheme, formation_every):
             try:
                 for f in formats:
-                    fo.figure.savefig(tmp / f"{fo.stem}.{f}", format=f, dpi=dpi)
+                    with figure_text():  # tick labels are made when drawn
+                        fo.figure.savefig(tmp / f"{fo.stem}.{f}", format=f, dpi=dpi)
                     written.append(folder / f"{fo.stem}.{f}")
             finally:
                 plt.close(fo.figure)

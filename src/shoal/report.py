@@ -17,7 +17,6 @@ base64 PNG, the style is inline, and there is no script. It holds
 from __future__ import annotations
 
 import base64
-import html
 import json
 import math
 import os
@@ -27,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from .output import Results
+from .usertext import html_text
 
 __all__ = ["Check", "claim_checks", "build_report", "write_report", "HULL_LENGTH"]
 
@@ -62,10 +62,11 @@ def _rows(mt, scheme):
 
 
 def _fmt(v, digits=4) -> str:
+    """A number as text ('-' if not finite); not escaped (the HTML code escapes it)."""
     try:
         f = float(v)
     except (TypeError, ValueError):
-        return html.escape(str(v))
+        return str(v)
     if not math.isfinite(f):
         return "-"
     return f"{f:.{digits}g}"
@@ -230,8 +231,7 @@ pre { background: #f7f7f7; padding: 0.8em; overflow-x: auto; font-size: 0.8em; }
 """
 
 
-def _e(x) -> str:
-    return html.escape(str(x))
+_e = html_text  # every piece of text that goes into the page goes through this
 
 
 def _table(header: list[str], rows: list[list[str]], table_id: str = "", raw=False) -> str:
@@ -261,7 +261,7 @@ def _table3_html(t3) -> str:
     for r in t3.to_dict(orient="records"):
         row = [("", _e(r["error"])), ("", _e(r["method"]))]
         for s in schemes:
-            row += [("num", _fmt(r[s])), ("num", _fmt(r[f"paper {s}"]))]
+            row += [("num", _e(_fmt(r[s]))), ("num", _e(_fmt(r[f"paper {s}"])))]
         rel = float(r["SC-ESO vs paper"])
         row.append(("num", f"{rel:+.1%}" if math.isfinite(rel) else "-"))
         row += [("", _e(r["ours order"])), ("", _e(r["paper order"]))]
@@ -294,7 +294,7 @@ def _metrics_html(mt) -> str:
             elif digits is None:
                 row.append(("", _e(v)))
             else:
-                row.append(("num", _fmt(v, digits)))
+                row.append(("num", _e(_fmt(v, digits))))
         rows.append(row)
     return _table([c[1] for c in cols], rows, "metrics", raw=True)
 
@@ -367,8 +367,8 @@ def build_report(results: Results, scheme: str | None = None, dpi: int = 100) ->
         f"<code>{_e(prov.get('scenario_sha256', '?'))}</code></p>",
         "<h2 id='summary'>Summary</h2><ul>",
         f"<li>schemes: {_e(', '.join(results.schemes))}</li>",
-        f"<li>vessels: {len(scen.get('vessels', []))}; time span {_fmt(opts.get('t_end'))} s, "
-        f"RK4 step {_fmt(opts.get('dt'))} s</li>",
+        f"<li>vessels: {len(scen.get('vessels', []))}; time span {_e(_fmt(opts.get('t_end')))} s, "
+        f"RK4 step {_e(_fmt(opts.get('dt')))} s</li>",
         f"<li>claims checked: {n_pass} pass, {n_fail} fail</li></ul>",
     ]
     if div:

@@ -24,6 +24,8 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import LogNorm, Normalize  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from .usertext import figure_text, mathtext_safe  # noqa: E402
+
 __all__ = ["distribution_figure", "heatmap_figure", "heatmap_axes", "write_figures"]
 
 _FALLBACK = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2")
@@ -45,6 +47,11 @@ def _log_wanted(values: np.ndarray) -> bool:
 
 def distribution_figure(df, metrics: Sequence[str], schemes: Sequence[str] | None = None) -> Figure:
     """Box plots of ``metrics`` per scheme (rows of runs x vessels that did not diverge)."""
+    with figure_text():  # no LaTeX, whatever the user's matplotlibrc says
+        return _distribution_figure(df, metrics, schemes)
+
+
+def _distribution_figure(df, metrics, schemes) -> Figure:
     schemes = list(schemes or dict.fromkeys(df["scheme"]))
     colours = _colours(schemes)
     n = len(metrics)
@@ -56,7 +63,7 @@ def distribution_figure(df, metrics: Sequence[str], schemes: Sequence[str] | Non
     labels = []
     for s in schemes:
         d = int(div.loc[s, "sum"]) if s in div.index else 0
-        labels.append(f"{s}\n({d} div.)" if d else s)
+        labels.append(mathtext_safe(f"{s}\n({d} div.)" if d else s))
     for k, m in enumerate(metrics):
         ax = fig.add_subplot(nrow, ncol, k + 1)
         data = []
@@ -98,7 +105,7 @@ def distribution_figure(df, metrics: Sequence[str], schemes: Sequence[str] | Non
                     fontsize=7,
                     color="0.3",
                 )
-        ax.set_title(m, fontsize=10)
+        ax.set_title(mathtext_safe(m), fontsize=10)
         ax.grid(True, axis="y", alpha=0.3)
     n_runs = runs["run"].nunique()
     fig.suptitle(
@@ -121,6 +128,11 @@ def heatmap_axes(manifest: dict, df) -> tuple[str, str] | None:
 
 def heatmap_figure(df, x: str, y: str, metric: str, schemes: Sequence[str] | None = None) -> Figure:
     """``metric`` over the grid of ``x`` and ``y``, one panel per scheme (mean over the rest)."""
+    with figure_text():  # no LaTeX, whatever the user's matplotlibrc says
+        return _heatmap_figure(df, x, y, metric, schemes)
+
+
+def _heatmap_figure(df, x, y, metric, schemes) -> Figure:
     schemes = list(schemes or dict.fromkeys(df["scheme"]))
     xs = np.sort(df[x].unique())
     ys = np.sort(df[y].unique())
@@ -162,9 +174,9 @@ def heatmap_figure(df, x: str, y: str, metric: str, schemes: Sequence[str] | Non
         if len(xs) > 12:
             for lab in ax.get_xticklabels()[1::2]:
                 lab.set_visible(False)
-        ax.set_xlabel(x)
-        ax.set_ylabel(y)
-        ax.set_title(s)
+        ax.set_xlabel(mathtext_safe(x))
+        ax.set_ylabel(mathtext_safe(y))
+        ax.set_title(mathtext_safe(s))
         best = np.unravel_index(np.nanargmin(g), g.shape) if np.isfinite(g).any() else None
         for i in range(len(ys)):
             for j in range(len(xs)):
@@ -183,10 +195,10 @@ def heatmap_figure(df, x: str, y: str, metric: str, schemes: Sequence[str] | Non
                 )
             )
     if mesh is not None:
-        fig.colorbar(mesh, ax=axes, label=f"mean {metric}")
+        fig.colorbar(mesh, ax=axes, label=mathtext_safe(f"mean {metric}"))
     fig.suptitle(
-        f"{metric}: mean over samples and vessels\nred box: lowest;  x: some runs diverged;  "
-        "grey: no value (all diverged, or e.g. never in formation)",
+        f"{mathtext_safe(metric)}: mean over samples and vessels\nred box: lowest;  "
+        "x: some runs diverged;  grey: no value (all diverged, or e.g. never in formation)",
         fontsize=9,
     )
     return fig
@@ -200,13 +212,15 @@ def write_figures(df, manifest: dict, folder: str | Path, metrics: Sequence[str]
     out = []
     fig = distribution_figure(df, list(metrics), schemes)
     path = folder / "distributions.png"
-    fig.savefig(path, dpi=110)
+    with figure_text():  # tick labels are made when drawn
+        fig.savefig(path, dpi=110)
     out.append(path)
     axes = heatmap_axes(manifest, df)
     if axes is not None:
         for m in metrics:
             fig = heatmap_figure(df, axes[0], axes[1], m, schemes)
             path = folder / f"heatmap-{m}.png"
-            fig.savefig(path, dpi=110)
+            with figure_text():
+                fig.savefig(path, dpi=110)
             out.append(path)
     return out
