@@ -426,7 +426,7 @@ def report_cmd(
         path = write_report(res, output, scheme)
     except ValueError as exc:
         raise _bad_input(str(exc)) from None
-    for c in claim_checks(res):
+    for c in claim_checks(res, scheme):  # the scheme of the report, not always SC-ESO
         mark = {True: "[green]PASS[/green]", False: "[red]FAIL[/red]", None: "n/a "}[c.passed]
         console.print(f"{mark} {plain(c.claim)}: {plain(c.measured)}")
     console.print(f"report written to [bold]{plain(str(path))}[/bold]")

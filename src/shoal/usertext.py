@@ -31,8 +31,17 @@ __all__ = ["plain", "mathtext_safe", "html_text", "figure_text", "console"]
 
 
 def plain(text: object) -> str:
-    """``str(text)`` escaped for Rich markup: printed by Rich, it reads exactly ``str(text)``."""
-    return escape(str(text))
+    """``str(text)`` escaped for Rich markup: printed by Rich, it reads exactly ``str(text)``.
+
+    Whatever comes after it: Rich reads backslashes only just before a tag, so
+    ``rich.markup.escape`` alone doubles a trailing backslash for a tag that may
+    follow, and Rich then shows two when text follows. Here the trailing
+    backslashes are doubled and closed by an empty tag pair of the null style.
+    """
+    s = str(text)
+    body = s.rstrip("\\")
+    tail = len(s) - len(body)
+    return escape(body) + ("\\" * (2 * tail) + "[none][/none]" if tail else "")
 
 
 def mathtext_safe(text: object) -> str:
