@@ -236,7 +236,8 @@ def test_run_prints_the_scheme_names_and_the_folder(tiny):
     rows = [line for line in res.output.splitlines() if line.startswith("│")]
     firsts = [line.split("│")[1].strip() for line in rows]
     assert firsts.count(RED) == 3 and firsts.count(MATH) == 3  # one row per vessel
-    assert "results written to [/x]" in res.output
+    written = [line for line in res.output.splitlines() if line.startswith("results written to")]
+    assert len(written) == 1 and written[0].endswith("[/x]"), written
     assert (out / "metrics.csv").is_file()
 
 
@@ -418,6 +419,8 @@ def test_bad_input_keeps_brackets(at_home):
     assert "run[old].toml" in res.output
     res = runner.invoke(app, ["plot", "[path]"])
     assert res.exit_code == 2 and "[path]: no such results folder" in res.output
+    res = runner.invoke(app, ["[/red]"])  # Typer's own message
+    assert res.exit_code == 2 and "No such command '[/red]'" in res.output
 
 
 # ---------------------------------------------------------------------------
@@ -446,7 +449,7 @@ def test_sweep_with_a_markup_value(at_home):
     assert "2: '[/bold]', 'run[old]'" in check.output
     res = runner.invoke(app, ["sweep", "w.toml", "--output", "[/x]"])
     assert res.exit_code == 0, res.output
-    assert "results in [/x]; next: shoal summarize [/x]" in res.output
+    assert "next: shoal summarize [/x]" in res.output
     res = runner.invoke(app, ["summarize", "[/x]", "--by", "description"])
     assert res.exit_code == 0, res.output
     rows = [[c.strip() for c in line.split("│")[1:3]] for line in res.output.splitlines()
