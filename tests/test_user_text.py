@@ -244,7 +244,8 @@ def test_run_prints_the_scheme_names_and_the_folder(tiny):
 def test_plot_with_a_mathtext_label(tiny, at_home):
     _, out = tiny
     figs = at_home / "figs"
-    res = runner.invoke(app, ["plot", str(out), "--output", str(figs), "--scheme", MATH])
+    with matplotlib.rc_context({"text.usetex": True}):  # as a user's matplotlibrc may say
+        res = runner.invoke(app, ["plot", str(out), "--output", str(figs), "--scheme", MATH])
     assert res.exit_code == 0, res.output
     assert len(list(figs.glob("*.png"))) == 12
     assert str(figs / "fig09_surge_sway_forces.png") in res.output
