@@ -12,6 +12,7 @@ import xarray as xr
 import shoal
 from shoal import BaselineReading, metrics_table, table3, write_results
 from shoal.metrics import PAPER_TABLE3
+from shoal.safety import MARKER, write_marker
 from shoal.saturation import actuator_clip
 from shoal.simulation import CHANNELS
 
@@ -182,10 +183,11 @@ def test_failing_write_leaves_no_folder(paper_result, tmp_path, monkeypatch):
     assert not target.exists()
     assert list(tmp_path.iterdir()) == []  # no partial temporary folder either
 
-    # an existing results folder survives a failed rewrite untouched
+    # an existing results folder (shoal's marker) survives a failed rewrite untouched
     target.mkdir()
+    write_marker(target, "results", "test")
     (target / "old.txt").write_text("keep")
     with pytest.raises(RuntimeError, match="disk full"):
         write_results(paper_result, target)
-    assert [p.name for p in target.iterdir()] == ["old.txt"]
+    assert sorted(p.name for p in target.iterdir()) == [MARKER, "old.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]

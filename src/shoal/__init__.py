@@ -18,40 +18,59 @@ Quick start::
 
 import warnings as _warnings
 
-from numba.core.errors import NumbaExperimentalFeatureWarning as _NumbaExperimental
-
 # The engine passes observer and controller functions as first-class function
 # values, a Numba feature still labelled experimental; the warning is noise here.
-_warnings.filterwarnings("ignore", category=_NumbaExperimental)
-
-from ._jit import kernel  # noqa: E402
-from .controllers import Backstepping, Controller  # noqa: E402
-from .disturbances import NO_DISTURBANCE, PAPER_DISTURBANCE, DisturbanceModel  # noqa: E402
-from .metrics import metrics_table, table3  # noqa: E402
-from .observers import ESO, HGO, NoObserver, Observer, ObserverKernels  # noqa: E402
-from .output import to_dataset, write_results  # noqa: E402
-from .path import Arc, Line, Path, circle, paper_u_path, straight_line  # noqa: E402
-from .saturation import SaturationKind  # noqa: E402
-from .scenarios import (  # noqa: E402
-    BaselineReading,
-    EsoGains,
-    Scenario,
-    Scheme,
-    Vessel,
-    paper_scenario,
-    run_scenario,
-)
-from .simulation import (  # noqa: E402
-    BatchResult,
-    DivergenceCriteria,
-    Run,
-    SimulationDiverged,
-    SimulationOptions,
-    simulate,
-)
-from .vessel import CYBERSHIP2_FU2021, CbarReading, VesselParameters  # noqa: E402
+# Matched by its text, so that this filter needs no import of numba (the
+# category filter is added too once numba is loaded, below).
+_warnings.filterwarnings("ignore", message=".*First-class function type feature is experimental")
 
 __version__ = "0.1.0"
+
+# Public name -> the module that defines it. Loaded on first use (PEP 562), so
+# that `import shoal` and the command line start fast and a signal handler can
+# be in place before numba, numpy and xarray are imported.
+_LAZY = {
+    "kernel": "_jit",
+    "Backstepping": "controllers", "Controller": "controllers",
+    "NO_DISTURBANCE": "disturbances", "PAPER_DISTURBANCE": "disturbances",
+    "DisturbanceModel": "disturbances",
+    "metrics_table": "metrics", "table3": "metrics",
+    "ESO": "observers", "HGO": "observers", "NoObserver": "observers", "Observer": "observers",
+    "ObserverKernels": "observers",
+    "to_dataset": "output", "write_results": "output",
+    "Arc": "path", "Line": "path", "Path": "path", "circle": "path", "paper_u_path": "path",
+    "straight_line": "path",
+    "SaturationKind": "saturation",
+    "BaselineReading": "scenarios", "EsoGains": "scenarios", "Scenario": "scenarios",
+    "Scheme": "scenarios", "Vessel": "scenarios", "paper_scenario": "scenarios",
+    "run_scenario": "scenarios",
+    "BatchResult": "simulation", "DivergenceCriteria": "simulation", "Run": "simulation",
+    "SimulationDiverged": "simulation", "SimulationOptions": "simulation",
+    "simulate": "simulation",
+    "CYBERSHIP2_FU2021": "vessel", "CbarReading": "vessel", "VesselParameters": "vessel",
+}  # fmt: skip
+
+
+def _quiet_numba() -> None:
+    from numba.core.errors import NumbaExperimentalFeatureWarning
+
+    _warnings.filterwarnings("ignore", category=NumbaExperimentalFeatureWarning)
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'shoal' has no attribute {name!r}")
+    import importlib
+
+    _quiet_numba()
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
 
 __all__ = [
     "Arc", "Backstepping", "BaselineReading", "BatchResult", "CYBERSHIP2_FU2021", "CbarReading",

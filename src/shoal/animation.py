@@ -24,6 +24,12 @@ from matplotlib.patches import Polygon  # noqa: E402
 
 from .output import Results  # noqa: E402
 from .plots import _VESSEL_COLOURS, _ok_schemes, leader_track, main_scheme  # noqa: E402
+from .safety import (  # noqa: E402
+    OutputTargetError,
+    atomic_file,
+    check_output_file,
+    write_marker,
+)
 
 __all__ = ["animate_results", "hull_outline", "ffmpeg_available", "ANIMATION_FORMATS"]
 
@@ -80,7 +86,20 @@ def animate_results(
     if frames < 2 or fps < 1:
         raise ValueError("expected at least 2 frames and 1 frame per second")
     folder = Path(folder) if folder is not None else results.folder
-    folder.mkdir(parents=True, exist_ok=True)
+    exts = [e for e in ("gif", "mp4") if fmt == e or (fmt == "auto" and e == "gif")]
+    if fmt == "auto" and ffmpeg_available():
+        exts.append("mp4")
+    # Before any frame is drawn: each file must be new or shoal's (OutputTargetError).
+    if folder.exists() and not folder.is_dir():
+        raise OutputTargetError(
+            f"output folder {folder}: exists and is not a folder; choose another with --output"
+        )
+    for ext in exts:
+        check_output_file(folder / f"animation.{ext}")
+    if not folder.exists():
+        # A folder shoal creates is shoal's: a later animation may replace its files.
+        folder.mkdir(parents=True, exist_ok=True)
+        write_marker(folder, "animation", "shoal animate")
 
     t = ds.time.values
     eta = np.asarray(ds["eta"].sel(scheme=main).values)
@@ -139,20 +158,11 @@ def animate_results(
     anim = animation.FuncAnimation(fig, draw, frames=len(idx), blit=False)
     written = []
     try:
-        targets_out = []
-        if fmt in ("auto", "gif"):
-            targets_out.append(("gif", animation.PillowWriter(fps=fps)))
-        if fmt == "mp4" or (fmt == "auto" and ffmpeg_available()):
-            targets_out.append(("mp4", animation.FFMpegWriter(fps=fps)))
-        for ext, writer in targets_out:
+        writers = {"gif": animation.PillowWriter, "mp4": animation.FFMpegWriter}
+        for ext in exts:
             out = folder / f"animation.{ext}"
-            tmp = folder / f".animation.partial.{ext}"
-            try:
-                anim.save(tmp, writer=writer, dpi=dpi)
-                tmp.replace(out)
-            finally:
-                if tmp.exists():
-                    tmp.unlink()
+            with atomic_file(out) as tmp:  # whole or absent; checked again before the rename
+                anim.save(tmp, writer=writers[ext](fps=fps), dpi=dpi)
             written.append(out)
     finally:
         plt.close(fig)

@@ -15,6 +15,7 @@ Exit codes: 0 done, 1 a run diverged or failed, 2 bad input.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import time
@@ -65,6 +66,8 @@ def _load_spec(file: str | None, overrides: dict | None = None):
 
     try:
         path = find_scenario(file if file is not None else "paper")
+        if file is not None:
+            _say_which_scenario(file, path)
         spec = read_spec(path, overrides=overrides)
         scenario = resolve(spec, str(path))
     except ScenarioFileError as exc:
@@ -77,6 +80,31 @@ def _load_spec(file: str | None, overrides: dict | None = None):
             )
         raise typer.Exit(EXIT_BAD_INPUT) from None
     return spec, scenario, path
+
+
+def _say_which_scenario(arg: str, path) -> None:
+    """One line when ``arg`` could mean both a bundled scenario and a file or folder here."""
+    from .scenario_files import bundled_scenarios
+
+    files = bundled_scenarios()
+    if arg.startswith("bundled:"):
+        return
+    if path == files.get(arg):
+        if Path(f"{arg}.toml").is_file():
+            console.print(
+                f"note: using the bundled scenario {escape(arg)!r}; for the file "
+                f"{escape(arg)}.toml here, give ./{escape(arg)}.toml"
+            )
+        elif Path(arg).is_dir():
+            console.print(
+                f"note: using the bundled scenario {escape(arg)!r} (the folder {escape(arg)}/ "
+                "here is not a scenario file)"
+            )
+    elif arg in files and Path(arg).is_file():
+        console.print(
+            f"note: using the file ./{escape(arg)} here, not the bundled scenario of that name; "
+            f"for the bundled one, give bundled:{escape(arg)}"
+        )
 
 
 def _cache_warm() -> bool:
@@ -150,7 +178,10 @@ def run(
     ] = None,
     output: Annotated[
         Path | None,
-        typer.Option(help="Results folder (replaced if present) (default: shoal-results/NAME)."),
+        typer.Option(
+            help="Results folder (default: shoal-results/NAME). An existing one is replaced "
+            "only if shoal wrote it; any other folder is refused (exit 2), before simulating."
+        ),
     ] = None,
     baseline: Annotated[
         str | None,
@@ -192,9 +223,7 @@ def run(
     """
     from dataclasses import replace
 
-    from .metrics import metrics_table, table3
-    from .output import write_results
-    from .scenario_files import dump_spec
+    from .safety import OutputTargetError, check_output_target, folder_lock
 
     t_load = time.perf_counter()
     overrides = {}
@@ -230,6 +259,29 @@ def run(
     options = replace(scenario.options, threads=threads)
     scenario = replace(scenario, options=options)
     t_load = time.perf_counter() - t_load
+
+    # The target is checked and locked before any simulation: a bad one costs a
+    # line and exit 2, and a second run into the same folder is refused at once.
+    folder = output if output is not None else Path("shoal-results") / scenario.name
+    with contextlib.ExitStack() as held:
+        try:
+            check_output_target(folder, "results")
+            held.enter_context(folder_lock(folder))
+        except OutputTargetError as exc:
+            raise _bad_input(str(exc)) from None
+        _run_and_write(
+            scenario, spec, path, options, overrides, folder, t_load, all_readings, plot, report
+        )
+
+
+def _run_and_write(
+    scenario, spec, path, options, overrides, folder, t_load, all_readings, plot, report
+) -> None:
+    """The body of `shoal run` once the output folder is checked and locked."""
+    from .metrics import metrics_table, table3
+    from .output import write_results
+    from .safety import OutputTargetError
+    from .scenario_files import dump_spec
 
     console.print(
         f"scenario [bold]{escape(scenario.name)}[/bold] ({escape(str(path))}): "
@@ -277,22 +329,33 @@ def run(
             "baseline_readings": t_read,
         },
     }
-    folder = output if output is not None else Path("shoal-results") / scenario.name
-    folder = write_results(result, folder, scenario, extra=extra)
+    try:
+        folder = write_results(result, folder, scenario, extra=extra, lock=False)
+    except OutputTargetError as exc:  # the folder changed during the run
+        raise _bad_input(str(exc)) from None
+    except OSError as exc:
+        console.print(
+            f"[red]FAILED[/red]: could not write {escape(str(folder))} ({escape(str(exc))}); "
+            "nothing was written, an existing folder was left as it was"
+        )
+        raise typer.Exit(EXIT_FAILED) from None
     console.print(f"results written to [bold]{escape(str(folder))}[/bold]")
     if plot or report:
         from .output import load_results
 
         res = load_results(folder)
-        if plot and res.dataset is not None:
-            from .plots import plot_results
+        try:
+            if plot and res.dataset is not None:
+                from .plots import plot_results
 
-            files = plot_results(res)
-            console.print(f"{len(files)} figures written to {escape(str(files[0].parent))}")
-        if report:
-            from .report import write_report
+                files = plot_results(res)
+                console.print(f"{len(files)} figures written to {escape(str(files[0].parent))}")
+            if report:
+                from .report import write_report
 
-            console.print(f"report written to {escape(str(write_report(res)))}")
+                console.print(f"report written to {escape(str(write_report(res)))}")
+        except (ValueError, OSError) as exc:
+            raise _bad_input(str(exc)) from None
     if result.diverged.any():
         raise typer.Exit(EXIT_FAILED)
 
@@ -386,7 +449,11 @@ def plot_cmd(
         str | None, typer.Option(help="Scheme of Figs. 4 and 9-15 (default: SC-ESO).")
     ] = None,
     output: Annotated[
-        Path | None, typer.Option(help="Folder for the figures (default: RESULTS/figures).")
+        Path | None,
+        typer.Option(
+            help="Folder for the figures (default: RESULTS/figures); an existing one is "
+            "replaced only if shoal wrote it."
+        ),
     ] = None,
     formation_every: Annotated[
         float, typer.Option(help="Draw the formation every this many seconds (Fig. 4).")
@@ -411,7 +478,11 @@ def plot_cmd(
 def report_cmd(
     results: Annotated[Path, typer.Argument(help="A results folder written by `shoal run`.")],
     output: Annotated[
-        Path | None, typer.Option(help="The HTML file (default: RESULTS/report.html).")
+        Path | None,
+        typer.Option(
+            help="The HTML file (default: RESULTS/report.html); an existing file is "
+            "replaced only if shoal wrote it."
+        ),
     ] = None,
     scheme: Annotated[
         str | None, typer.Option(help="Scheme of Figs. 4 and 9-15 (default: SC-ESO).")
@@ -442,7 +513,11 @@ def animate_cmd(
     frames: Annotated[int, typer.Option(help="Number of frames.")] = 150,
     dpi: Annotated[int, typer.Option(help="Resolution.")] = 80,
     output: Annotated[
-        Path | None, typer.Option(help="Folder for the files (default: RESULTS).")
+        Path | None,
+        typer.Option(
+            help="Folder for the files (default: RESULTS); existing animation files are "
+            "replaced only if shoal wrote them."
+        ),
     ] = None,
 ) -> None:
     """Animate the formation along the path: hull shapes with heading (GIF, MP4 with ffmpeg)."""

@@ -3,7 +3,8 @@
 :func:`to_dataset` gives the recorded channels with dimensions
 (scheme, time, vessel, dof) and units as attributes; :func:`write_results`
 writes a results folder atomically (to a temporary folder, renamed at the
-end), so a run that fails leaves nothing that looks complete.
+end), so a run that fails leaves nothing that looks complete, and replaces
+only a folder shoal wrote (:mod:`shoal.safety`).
 """
 
 from __future__ import annotations
@@ -13,8 +14,6 @@ import hashlib
 import json
 import os
 import platform
-import shutil
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import xarray as xr
 
+from . import safety
 from .metrics import metrics_table, table3
 from .simulation import CHANNELS, BatchResult
 
@@ -236,32 +236,45 @@ def load_results(folder: str | os.PathLike) -> Results:
 
 
 @contextlib.contextmanager
-def atomic_folder(folder: str | os.PathLike):
-    """Yield a temporary sibling of ``folder``; on success it replaces ``folder``."""
-    folder = Path(folder)
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.partial-", dir=folder.parent))
-    try:
+def atomic_folder(
+    folder: str | os.PathLike,
+    kind: str = "results",
+    command: str = "shoal run",
+    *,
+    option: str = "--output",
+    lock: bool = True,
+):
+    """Yield a temporary sibling of ``folder`` that becomes ``folder`` whole on success.
+
+    See :func:`shoal.safety.atomic_folder`: the target is checked first, the
+    marker written, and an existing ``folder`` replaced only if shoal wrote it
+    (a marker of the same ``kind``).
+    """
+    with safety.atomic_folder(folder, kind, command, option=option, lock=lock) as tmp:
         yield tmp
-        if folder.exists():
-            shutil.rmtree(folder)
-        tmp.rename(folder)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
 
 
 def write_results(
-    result: BatchResult, folder: str | os.PathLike, scenario=None, extra: dict | None = None
+    result: BatchResult,
+    folder: str | os.PathLike,
+    scenario=None,
+    extra: dict | None = None,
+    *,
+    lock: bool = True,
 ) -> Path:
     """Write ``timeseries.nc``, ``metrics.csv``, ``metrics.json``, ``table3.md`` (when the
-    paper's four schemes are present) and ``provenance.json`` into ``folder``.
+    paper's four schemes are present), ``provenance.json`` and shoal's marker
+    (:data:`shoal.safety.MARKER`) into ``folder``.
 
     Everything goes to a temporary sibling folder first and is renamed into
-    place at the end; an existing ``folder`` is replaced.
+    place at the end. An existing ``folder`` is replaced only if shoal wrote it
+    (it carries the marker of a results folder); anything else raises
+    :class:`shoal.safety.OutputTargetError` before anything is written.
+    ``lock=False`` when the caller already holds :func:`shoal.safety.folder_lock`.
     """
     folder = Path(folder)
-    with atomic_folder(folder) as tmp:
+    command = (extra or {}).get("command", "shoal.write_results")
+    with atomic_folder(folder, "results", command, lock=lock) as tmp:
         ds = to_dataset(result)
         if ds.sizes["time"]:
             enc = {name: {"zlib": True, "complevel": 4} for name in CHANNELS}

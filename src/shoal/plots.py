@@ -553,7 +553,7 @@ def plot_results(
             raise ValueError(f"unknown figure format {f!r}; expected one of {', '.join(FORMATS)}")
     folder = Path(folder) if folder is not None else results.folder / "figures"
     written = []
-    with atomic_folder(folder) as tmp:
+    with atomic_folder(folder, "figures", "shoal plot") as tmp:
         for fo in make_figures(results, scheme, formation_every):
             try:
                 for f in formats:

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import __version__
 from .output import Results
 
 __all__ = ["Check", "claim_checks", "build_report", "write_report", "HULL_LENGTH"]
@@ -358,7 +359,8 @@ def build_report(results: Results, scheme: str | None = None, dpi: int = 100) ->
     n_fail = sum(c.passed is False for c in checks)
     opts = scen.get("options") or {}
     parts = [
-        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+        f"<meta name='generator' content='{GENERATOR} {_e(__version__)}'>",
         f"<title>shoal report: {_e(name)}</title><style>{_STYLE}</style></head><body>",
         f"<h1>shoal report: {_e(name)}</h1>",
         f"<p>{_e(scen.get('description', ''))}</p>",
@@ -410,13 +412,57 @@ def build_report(results: Results, scheme: str | None = None, dpi: int = 100) ->
     return "\n".join(parts)
 
 
+GENERATOR = "shoal"
+"""The ``<meta name="generator">`` content of every report (followed by the version)."""
+
+_GENERATOR_TAG = f"<meta name='generator' content='{GENERATOR} "
+# Reports written before the generator tag began exactly like this.
+_OLD_REPORT_START = (
+    "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>shoal report:"
+)
+
+
+def is_shoal_report(path: str | os.PathLike) -> bool:
+    """True if the file at ``path`` is a report shoal wrote (its generator tag, in the head).
+
+    A ``report.html`` of an older shoal (no tag) counts only inside a ``shoal run``
+    results folder of that time (see :func:`shoal.safety.legacy_results`).
+    """
+    from .safety import legacy_results
+
+    path = Path(path)
+    try:
+        with open(path, encoding="utf-8", errors="replace") as f:
+            head = f.read(4096)
+    except OSError:
+        return False
+    if _GENERATOR_TAG in head.split("</head>", 1)[0]:
+        return True
+    return (
+        path.name == "report.html"
+        and head.startswith(_OLD_REPORT_START)
+        and legacy_results(path.parent)
+    )
+
+
 def write_report(
     results: Results, path: str | os.PathLike | None = None, scheme: str | None = None
 ) -> Path:
-    """Write the report (default ``RESULTS/report.html``) and return its path."""
+    """Write the report (default ``RESULTS/report.html``) and return its path.
+
+    An existing file is replaced only if shoal wrote it (:func:`is_shoal_report`,
+    or it lies in a folder carrying shoal's marker); the target is checked before
+    the report is built, and the file is written to a temporary sibling and
+    renamed, so it is whole or absent.
+
+    Raises:
+        shoal.safety.OutputTargetError: a target shoal must not write.
+    """
+    from .safety import atomic_file, check_output_file
+
     path = Path(path) if path is not None else results.folder / "report.html"
+    check_output_file(path, is_ours=is_shoal_report)
     text = build_report(results, scheme)
-    tmp = path.with_name(f".{path.name}.partial")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
+    with atomic_file(path, is_ours=is_shoal_report) as tmp:
+        tmp.write_text(text, encoding="utf-8")
     return path

@@ -9,16 +9,36 @@ line and exit code 2, not minutes of simulation and a traceback.
 Kinds of folder:
 
 * ``"results"``: a ``shoal run`` results folder;
-* ``"sweep"``: a ``shoal sweep`` results folder.
+* ``"sweep"``: a ``shoal sweep`` results folder;
+* ``"figures"``: a folder of figures (``shoal plot``);
+* ``"animation"``: a folder ``shoal animate --output`` created.
 
-A folder of one kind is never replaced by a command writing the other.
+A folder of one kind is never replaced by a command writing another.
+
+Also here, for every command that writes:
+
+* :func:`folder_lock`: an ``fcntl.flock`` lock beside a target, so that two
+  processes never write the same folder at once (the loser gets
+  :class:`FolderBusyError`, naming the pid of the winner);
+* :func:`atomic_folder`: write a folder into a temporary sibling and swap it in
+  whole, replacing only a folder shoal wrote;
+* :func:`check_output_file`, :func:`atomic_file`: the same for single files;
+* :class:`Interrupted`, :func:`install_signal_handlers`,
+  :func:`deferred_signals`: SIGINT and SIGTERM become an exception that
+  unwinds (and cleans up) like any other, never in the middle of a swap.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import json
 import os
+import secrets
+import shutil
+import signal
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 __all__ = [
@@ -29,13 +49,29 @@ __all__ = [
     "write_marker",
     "read_marker",
     "is_shoal_folder",
+    "legacy_results",
+    "FolderBusyError",
+    "folder_lock",
+    "lock_path",
+    "atomic_folder",
+    "check_output_file",
+    "atomic_file",
+    "Interrupted",
+    "install_signal_handlers",
+    "deferred_signals",
+    "written_paths",
 ]
 
 MARKER = ".shoal-folder.json"
 """Name of the marker file shoal writes into every folder it creates."""
 
-KINDS = ("results", "sweep")
-_KIND_TEXT = {"results": "`shoal run` results", "sweep": "`shoal sweep` results"}
+KINDS = ("results", "sweep", "figures", "animation")
+_KIND_TEXT = {
+    "results": "`shoal run` results",
+    "sweep": "`shoal sweep` results",
+    "figures": "`shoal plot` figures",
+    "animation": "`shoal animate` output",
+}
 
 # Pseudo-filesystems: writing results there is never what the user meant.
 _PSEUDO_ROOTS = ("/proc", "/sys", "/dev", "/run")
@@ -66,6 +102,22 @@ def is_shoal_folder(folder: str | os.PathLike, kind: str | None = None) -> bool:
     """True if ``folder`` carries shoal's marker (of ``kind``, when given)."""
     marker = read_marker(folder)
     return marker is not None and (kind is None or marker.get("kind") == kind)
+
+
+def legacy_results(folder: str | os.PathLike) -> bool:
+    """True if ``folder`` looks like a ``shoal run`` results folder written before the marker.
+
+    Such a folder holds ``provenance.json`` with ``"command": "shoal run"`` but no
+    :data:`MARKER`; shoal never deletes it (the user decides).
+    """
+    folder = Path(folder)
+    if (folder / MARKER).exists():
+        return False
+    try:
+        prov = json.loads((folder / "provenance.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(prov, dict) and prov.get("command") == "shoal run"
 
 
 def write_marker(folder: str | os.PathLike, kind: str, command: str) -> Path:
@@ -128,7 +180,7 @@ def check_output_target(folder: str | os.PathLike, kind: str, *, option: str = "
     folder = Path(folder)
     shown = _show(folder)
     fix = f"choose another folder with {option}"
-    if str(folder) == "" or "\x00" in str(folder):
+    if "\x00" in str(folder):
         raise OutputTargetError(f"output folder {shown!r}: not a usable name; {fix}")
     try:
         max_name = os.pathconf(_existing_ancestor(folder), "PC_NAME_MAX")
@@ -153,12 +205,28 @@ def check_output_target(folder: str | os.PathLike, kind: str, *, option: str = "
             f"output folder {shown}: refused, {why} (shoal writes a results folder by "
             f"replacing it whole); {fix}, e.g. {option} shoal-results/NAME"
         )
+    if folder.name in ("", ".", ".."):  # ".", "..", "/", "x/..": never a folder to replace
+        raise OutputTargetError(
+            f"output folder {shown!r}: refused, it names a folder by '..' or '.' "
+            f"(shoal writes a results folder by replacing it whole); {fix}, "
+            f"e.g. {option} shoal-results/NAME"
+        )
+    if folder.is_symlink():
+        raise OutputTargetError(
+            f"output folder {shown}: is a symbolic link; give the folder itself, or {fix}"
+        )
     if target.exists() or target.is_symlink():
         if not target.is_dir():
             raise OutputTargetError(f"output folder {shown}: exists and is not a folder; {fix}")
         if os.path.ismount(target):
             raise OutputTargetError(f"output folder {shown}: is a mount point; {fix}")
         marker = read_marker(target)
+        if marker is None and legacy_results(target):
+            raise OutputTargetError(
+                f"output folder {shown}: holds results of an older shoal (provenance.json but "
+                f"no {MARKER}), which shoal does not delete; remove it yourself "
+                f"(rm -r {shown}) if it is no longer needed, or {fix}"
+            )
         if marker is None:
             try:
                 empty = not any(target.iterdir())
@@ -194,3 +262,367 @@ def _existing_ancestor(path: Path) -> Path:
     while not p.exists() and p != p.parent:
         p = p.parent
     return p
+
+
+# ---------------------------------------------------------------------------
+# Signals: SIGINT and SIGTERM become an exception that unwinds like any other
+# ---------------------------------------------------------------------------
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived; ``signum`` says which. Not an Exception, so that
+    ``except Exception`` blocks let it through (as KeyboardInterrupt would)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+    @property
+    def exit_code(self) -> int:
+        """128 + the signal number: 130 for SIGINT, 143 for SIGTERM."""
+        return 128 + self.signum
+
+    @property
+    def name(self) -> str:
+        return signal.Signals(self.signum).name
+
+
+_signals = {"defer": 0, "pending": None}
+_written: list[Path] = []
+
+
+def _on_signal(signum, frame):  # noqa: ARG001 (the signal module's signature)
+    if _signals["defer"]:
+        _signals["pending"] = signum  # raised when the critical section ends
+        return
+    raise Interrupted(signum)
+
+
+def install_signal_handlers() -> None:
+    """Make SIGINT and SIGTERM raise :class:`Interrupted` in the main thread.
+
+    A signal that was ignored when the process started (``nohup``, a background
+    job of a script) stays ignored, as the caller asked.
+    """
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(sig) is not signal.SIG_IGN:
+            signal.signal(sig, _on_signal)
+
+
+@contextlib.contextmanager
+def deferred_signals() -> Iterator[None]:
+    """Hold back :class:`Interrupted` until the block ends (a swap of folders, a cleanup).
+
+    Only effective once :func:`install_signal_handlers` ran; otherwise a no-op.
+    """
+    _signals["defer"] += 1
+    try:
+        yield
+    finally:
+        _signals["defer"] -= 1
+        pending = _signals["pending"]
+        if not _signals["defer"] and pending is not None:
+            _signals["pending"] = None
+            raise Interrupted(pending)
+
+
+def written_paths() -> list[Path]:
+    """The folders and files this process has put in place whole (for messages)."""
+    return list(_written)
+
+
+# ---------------------------------------------------------------------------
+# Locks
+# ---------------------------------------------------------------------------
+
+
+class FolderBusyError(OutputTargetError):
+    """Another process holds the lock of the folder; ``pid`` is its process id (or None)."""
+
+    def __init__(self, message: str, pid: int | None):
+        super().__init__(message)
+        self.pid = pid
+
+
+def lock_path(target: str | os.PathLike) -> Path:
+    """The lock file of ``target``: ``.NAME.lock`` beside it, in its parent folder."""
+    target = Path(os.path.abspath(target))
+    return target.parent / f".{target.name}.lock"
+
+
+@contextlib.contextmanager
+def folder_lock(
+    target: str | os.PathLike, *, shared: bool = False, option: str = "--output"
+) -> Iterator[Path]:
+    """Hold an ``fcntl.flock`` lock on ``target`` (a folder or file) for the block.
+
+    The lock file is ``.NAME.lock`` beside ``target`` (the parent is created if
+    missing); it holds the pid of the holder and is removed when the last holder
+    leaves, so a normal or interrupted run leaves no litter (a process killed
+    by SIGKILL leaves it behind, harmless: the next run takes it over).
+    ``shared=True`` takes a shared lock (readers that write beside the folder,
+    e.g. ``shoal plot`` into ``RESULTS/figures``); writers take it exclusive.
+
+    Raises:
+        FolderBusyError: another process holds it; the message names the folder and its pid.
+    """
+    import fcntl
+
+    path = lock_path(target)
+    made = _missing_parents(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    mode = fcntl.LOCK_SH if shared else fcntl.LOCK_EX
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+        try:
+            fcntl.flock(fd, mode | fcntl.LOCK_NB)
+        except OSError as exc:
+            os.close(fd)
+            if exc.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+                raise
+            pid = _lock_holder(path)
+            who = f"pid {pid}" if pid is not None else "another process"
+            raise FolderBusyError(
+                f"{_show(target)}: being written by another shoal process ({who}; lock "
+                f"{_show(path)}); wait for it to finish, or choose another folder with {option}",
+                pid,
+            ) from None
+        # The holder before us may have unlinked the file between our open and our
+        # flock: then we hold a lock nobody else can see. Retry on the path's inode.
+        try:
+            same = os.stat(path).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        if not shared:
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())
+        yield path
+    finally:
+        with deferred_signals():
+            try:
+                # Remove the file only when no one else holds it (an exclusive lock now).
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                try:
+                    if os.stat(path).st_ino == os.fstat(fd).st_ino:
+                        os.unlink(path)
+                except FileNotFoundError:
+                    pass
+            except OSError:
+                pass  # another holder (shared) is still inside; it removes the file
+            finally:
+                os.close(fd)
+            for p in made:  # parents made for the lock, if nothing was put in them
+                with contextlib.suppress(OSError):
+                    p.rmdir()
+
+
+def _lock_holder(path: Path) -> int | None:
+    try:
+        return int(path.read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+# ---------------------------------------------------------------------------
+# Writing a folder or a file whole
+# ---------------------------------------------------------------------------
+
+
+def _sibling(target: Path, tag: str) -> Path:
+    return target.parent / f".{target.name}.{tag}-{os.getpid()}-{secrets.token_hex(4)}"
+
+
+def _remove_stale(target: Path, kind: str) -> None:
+    """Remove ``.NAME.partial-*`` and ``.NAME.old-*`` siblings left by a killed shoal.
+
+    Called with the lock held, so no live process is writing them; only folders
+    that carry shoal's marker of ``kind`` are removed.
+    """
+    for tag in ("partial", "old"):
+        for p in target.parent.glob(f".{target.name}.{tag}-*"):
+            if p.is_dir() and not p.is_symlink() and is_shoal_folder(p, kind):
+                shutil.rmtree(p, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def atomic_folder(
+    folder: str | os.PathLike,
+    kind: str,
+    command: str,
+    *,
+    option: str = "--output",
+    lock: bool = True,
+) -> Iterator[Path]:
+    """Yield a temporary sibling of ``folder``; when the block succeeds it becomes ``folder``.
+
+    The target is checked first (:func:`check_output_target`), the lock taken
+    (:func:`folder_lock`, unless the caller holds it: ``lock=False``), and the
+    marker written into the temporary folder before anything else. At the end,
+    an existing ``folder`` is checked again (it may have changed meanwhile): it
+    is replaced only if it carries the marker of ``kind`` (or is empty). The
+    old folder is renamed aside, the new one renamed in, and then the old one
+    removed, so ``folder`` is at every moment either the old or the new one,
+    whole. On any exception (or :class:`Interrupted`) the temporary folder is
+    removed and ``folder`` is left as it was.
+
+    Raises:
+        OutputTargetError: a target shoal must not write (before any work) or
+            one that changed under the run (at the end).
+    """
+    folder = Path(folder)
+    check_output_target(folder, kind, option=option)
+    made = _missing_parents(folder)
+    try:
+        with folder_lock(folder, option=option) if lock else contextlib.nullcontext():
+            with deferred_signals():
+                _remove_stale(folder, kind)
+                tmp = _sibling(folder, "partial")
+                tmp.mkdir()
+            try:
+                write_marker(tmp, kind, command)
+                yield tmp
+                with deferred_signals():
+                    _swap_in(tmp, folder, kind, option)
+            except BaseException:
+                with deferred_signals():
+                    shutil.rmtree(tmp, ignore_errors=True)
+                raise
+    except BaseException:
+        with deferred_signals():
+            for p in made:  # the parents this call created, if still empty
+                with contextlib.suppress(OSError):
+                    p.rmdir()
+        raise
+    _written.append(folder)
+
+
+def _missing_parents(path: Path) -> list[Path]:
+    """The parents of ``path`` that do not exist yet, deepest first."""
+    out = []
+    p = Path(os.path.abspath(path)).parent
+    while not p.exists() and p != p.parent:
+        out.append(p)
+        p = p.parent
+    return out
+
+
+def _swap_in(tmp: Path, folder: Path, kind: str, option: str) -> None:
+    fix = f"choose another folder with {option}"
+    if not (folder.exists() or folder.is_symlink()):
+        tmp.rename(folder)
+        return
+    if folder.is_symlink() or not folder.is_dir():
+        raise OutputTargetError(
+            f"output folder {_show(folder)}: was replaced during the run by something that "
+            f"is not a folder; it was left as it is; {fix}"
+        )
+    if not is_shoal_folder(folder, kind):
+        try:
+            os.rmdir(folder)  # empty and unmarked: nothing of anyone's is lost
+        except OSError:
+            raise OutputTargetError(
+                f"output folder {_show(folder)}: files that shoal did not write appeared in it "
+                f"during the run; it was left as it is and nothing was written; {fix}"
+            ) from None
+        tmp.rename(folder)
+        return
+    old = _sibling(folder, "old")
+    folder.rename(old)
+    try:
+        tmp.rename(folder)
+    except BaseException:
+        old.rename(folder)  # put the old one back
+        raise
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def check_output_file(
+    path: str | os.PathLike,
+    *,
+    option: str = "--output",
+    is_ours: Callable[[Path], bool] | None = None,
+) -> Path:
+    """Check, before any work, that shoal may write the file ``path``.
+
+    Allowed: a new file in a writable folder, or an existing regular file that
+    shoal wrote: one inside a folder carrying shoal's marker (any kind), or one
+    for which ``is_ours(path)`` says so (e.g. the report's generator tag).
+
+    Raises:
+        OutputTargetError: naming the file, the reason and the fix.
+    """
+    path = Path(path)
+    shown = _show(path)
+    fix = f"choose another file with {option}"
+    if "\x00" in str(path) or path.name in ("", ".", ".."):
+        raise OutputTargetError(f"output file {shown!r}: not a usable file name; {fix}")
+    try:
+        max_name = os.pathconf(_existing_ancestor(path), "PC_NAME_MAX")
+    except (OSError, ValueError):
+        max_name = 255
+    for part in path.parts:
+        if len(os.fsencode(part)) > max_name:
+            raise OutputTargetError(
+                f"output file {shown}: the name {_show(part, 40)!r} is "
+                f"{len(os.fsencode(part))} bytes long, over this filesystem's {max_name}; {fix}"
+            )
+    target = Path(os.path.abspath(path))
+    for root in _PSEUDO_ROOTS:
+        if Path(root) in target.resolve().parents:
+            raise OutputTargetError(
+                f"output file {shown}: refused, it is under {root}, a system pseudo-filesystem; "
+                f"{fix}"
+            )
+    if path.is_symlink():
+        raise OutputTargetError(f"output file {shown}: is a symbolic link; {fix}")
+    if path.exists():
+        if not path.is_file():
+            raise OutputTargetError(f"output file {shown}: exists and is not a file; {fix}")
+        if not (is_shoal_folder(path.parent) or (is_ours is not None and is_ours(path))):
+            raise OutputTargetError(
+                f"output file {shown}: exists and was not written by shoal; shoal never "
+                f"overwrites what it did not write: {fix}, or move that file away yourself"
+            )
+    parent = _existing_ancestor(path)
+    if not parent.is_dir():
+        raise OutputTargetError(f"output file {shown}: {_show(parent)} is not a folder; {fix}")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputTargetError(f"output file {shown}: {_show(parent)} is not writable; {fix}")
+    return path
+
+
+@contextlib.contextmanager
+def atomic_file(
+    path: str | os.PathLike,
+    *,
+    option: str = "--output",
+    is_ours: Callable[[Path], bool] | None = None,
+) -> Iterator[Path]:
+    """Yield a temporary path beside ``path`` (same suffix); on success it replaces ``path``.
+
+    ``path`` is checked before (:func:`check_output_file`) and again just before
+    the rename (it may have appeared meanwhile). On any exception the
+    temporary file is removed and ``path`` is left as it was. The parent
+    folder is created if missing.
+    """
+    path = Path(path)
+    check_output_file(path, option=option, is_ours=is_ours)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with deferred_signals():
+        tmp = path.parent / f".{path.stem}.partial-{os.getpid()}-{secrets.token_hex(4)}"
+        tmp = tmp.with_name(tmp.name + path.suffix)
+    try:
+        yield tmp
+        with deferred_signals():
+            check_output_file(path, option=option, is_ours=is_ours)
+            os.replace(tmp, path)
+    except BaseException:
+        with deferred_signals():
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+        raise
+    _written.append(path)

@@ -1088,19 +1088,46 @@ def bundled_path(name: str) -> FilePath:
 
 
 def find_scenario(name_or_path: str | FilePath) -> FilePath:
-    """The path as given if it exists or looks like a path; else the bundled scenario so named."""
+    """The scenario file that ``name_or_path`` means: a file, or a bundled scenario.
+
+    An argument is a path only when it names an existing file, or says it is
+    one: a :class:`pathlib.Path`, a string with a path separator, starting
+    with ``./`` or ending in ``.toml``. Otherwise it is the name of a bundled
+    scenario (``shoal scenarios``), even where a folder of that name exists in
+    the current folder. ``bundled:NAME`` always means the bundled scenario
+    (for when a file named NAME exists here).
+
+    Raises:
+        ScenarioFileError: neither a file nor a bundled scenario of this name.
+    """
+    import os  # here: this function is the only user in this module
+
+    text = str(name_or_path)
+    if text.startswith("bundled:") and not isinstance(name_or_path, FilePath):
+        return bundled_path(text[len("bundled:") :])
     p = FilePath(name_or_path)
-    if p.exists() or p.suffix == ".toml" or len(p.parts) > 1:
+    explicit = (
+        isinstance(name_or_path, FilePath)
+        or "/" in text
+        or (os.sep != "/" and os.sep in text)
+        or text.endswith(".toml")
+    )
+    if explicit or p.is_file():
         return p
     files = bundled_scenarios()
-    if str(name_or_path) in files:
-        return files[str(name_or_path)]
+    if text in files:
+        return files[text]
+    hint = ""
+    if p.is_dir():
+        hint = f"; {text}/ here is a folder, and a scenario is a file"
     raise ScenarioFileError(
-        str(name_or_path),
+        text,
         [
             (
                 "(file)",
-                "no such file, and no bundled scenario of this name; bundled: " + ", ".join(files),
+                "no such file, and no bundled scenario of this name; bundled: "
+                + ", ".join(files)
+                + hint,
             )
         ],
     )
