@@ -72,6 +72,7 @@ def __getattr__(name: str):
 def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_LAZY))
 
+
 __all__ = [
     "Arc", "Backstepping", "BaselineReading", "BatchResult", "CYBERSHIP2_FU2021", "CbarReading",
     "Controller", "DisturbanceModel", "DivergenceCriteria", "ESO", "EsoGains", "HGO", "Line",

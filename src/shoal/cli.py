@@ -86,22 +86,24 @@ def _say_which_scenario(arg: str, path) -> None:
     """One line when ``arg`` could mean both a bundled scenario and a file or folder here."""
     from .scenario_files import bundled_scenarios
 
+    # On stderr: `shoal show NAME > file.toml` must stay a clean TOML file.
+    note = Console(stderr=True, width=console.width).print
     files = bundled_scenarios()
     if arg.startswith("bundled:"):
         return
     if path == files.get(arg):
         if Path(f"{arg}.toml").is_file():
-            console.print(
+            note(
                 f"note: using the bundled scenario {escape(arg)!r}; for the file "
                 f"{escape(arg)}.toml here, give ./{escape(arg)}.toml"
             )
         elif Path(arg).is_dir():
-            console.print(
+            note(
                 f"note: using the bundled scenario {escape(arg)!r} (the folder {escape(arg)}/ "
                 "here is not a scenario file)"
             )
     elif arg in files and Path(arg).is_file():
-        console.print(
+        note(
             f"note: using the file ./{escape(arg)} here, not the bundled scenario of that name; "
             f"for the bundled one, give bundled:{escape(arg)}"
         )
@@ -429,6 +431,22 @@ def show(
         typer.echo(json.dumps(_jsonable(describe_scenario(scenario)), indent=1))
 
 
+@contextlib.contextmanager
+def _reading(results: Path):
+    """Hold a shared lock on a results folder while writing into or from it, so that
+    a `shoal run` replacing it at the same moment is refused (and we are, during one)."""
+    from .safety import FolderBusyError, folder_lock
+
+    with contextlib.ExitStack() as held:
+        try:
+            held.enter_context(folder_lock(results, shared=True))
+        except FolderBusyError as exc:
+            raise _bad_input(str(exc)) from None
+        except OSError:
+            pass  # a read-only place: nothing can replace the folder there either
+        yield
+
+
 def _load_results(folder: Path):
     from .output import ResultsError, load_results
 
@@ -465,7 +483,8 @@ def plot_cmd(
     res = _load_results(results)
     formats = [f.strip() for f in format.split(",") if f.strip()]
     try:
-        files = plot_results(res, output, formats, dpi, scheme, formation_every)
+        with _reading(results):
+            files = plot_results(res, output, formats, dpi, scheme, formation_every)
     except ValueError as exc:
         raise _bad_input(str(exc)) from None
     for msg in res.diverged().values():
@@ -493,7 +512,8 @@ def report_cmd(
 
     res = _load_results(results)
     try:
-        path = write_report(res, output, scheme)
+        with _reading(results):
+            path = write_report(res, output, scheme)
     except ValueError as exc:
         raise _bad_input(str(exc)) from None
     for c in claim_checks(res):
@@ -525,7 +545,8 @@ def animate_cmd(
 
     res = _load_results(results)
     try:
-        files = animate_results(res, output, scheme, format, fps, frames, dpi)
+        with _reading(results):
+            files = animate_results(res, output, scheme, format, fps, frames, dpi)
     except ValueError as exc:
         raise _bad_input(str(exc)) from None
     for f in files:

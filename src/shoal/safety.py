@@ -383,7 +383,7 @@ def folder_lock(
             pid = _lock_holder(path)
             who = f"pid {pid}" if pid is not None else "another process"
             raise FolderBusyError(
-                f"{_show(target)}: being written by another shoal process ({who}; lock "
+                f"{_show(target)}: in use by another shoal process ({who}; lock "
                 f"{_show(path)}); wait for it to finish, or choose another folder with {option}",
                 pid,
             ) from None
@@ -478,12 +478,16 @@ def atomic_folder(
     made = _missing_parents(folder)
     try:
         with folder_lock(folder, option=option) if lock else contextlib.nullcontext():
-            with deferred_signals():
+            with deferred_signals():  # never a temporary folder without its marker
                 _remove_stale(folder, kind)
                 tmp = _sibling(folder, "partial")
                 tmp.mkdir()
+                try:
+                    write_marker(tmp, kind, command)
+                except BaseException:
+                    shutil.rmtree(tmp, ignore_errors=True)
+                    raise
             try:
-                write_marker(tmp, kind, command)
                 yield tmp
                 with deferred_signals():
                     _swap_in(tmp, folder, kind, option)
