@@ -294,6 +294,24 @@ def test_stale_siblings_of_a_killed_run_are_removed_only_if_shoal_s(work, small_
     assert (foreign / "x").read_text() == "not shoal's"
 
 
+def test_a_run_killed_mid_swap_gets_its_old_folder_back(work, small_result, monkeypatch):
+    # SIGKILL between "old aside" and "new in": only .res.old-* is left, whole.
+    import shoal.output as output
+
+    result, scenario = small_result
+    aside = write_results(result, work / "res", scenario).rename(work / ".res.old-1-dead")
+    before = snapshot(aside)
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(output, "provenance", boom)
+    with pytest.raises(RuntimeError):
+        write_results(result, work / "res", scenario)
+    assert snapshot(work / "res") == before  # put back, and left as it was
+    assert sorted(p.name for p in work.iterdir()) == ["res"]
+
+
 # ---------------------------------------------------------------------------
 # The functions, adversarially
 # ---------------------------------------------------------------------------

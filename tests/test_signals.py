@@ -196,6 +196,7 @@ def test_signal_while_writing_a_new_folder_leaves_nothing(work):
     writer = start(work, [str(ready), "run", "--output", "new", *FAST], script=SLOW_WRITER)
     wait_for(lambda: ready.exists() or writer.poll() is not None, timeout=120)
     writer.send_signal(signal.SIGINT)
+    writer.send_signal(signal.SIGINT)  # an impatient second Ctrl-C changes nothing
     assert_clean_exit(writer, signal.SIGINT)
     assert sorted(p.name for p in work.iterdir()) == []
 

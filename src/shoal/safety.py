@@ -287,14 +287,22 @@ class Interrupted(BaseException):
         return signal.Signals(self.signum).name
 
 
-_signals = {"defer": 0, "pending": None}
+_signals = {"defer": 0, "pending": None, "raised": 0}
 _written: list[Path] = []
 
 
 def _on_signal(signum, frame):  # noqa: ARG001 (the signal module's signature)
+    if _signals["raised"]:
+        # The first signal is already unwinding (cleaning up, printing its line): a
+        # second must not break that. A third means "now": exit without cleanup.
+        _signals["raised"] += 1
+        if _signals["raised"] > 2:
+            os._exit(128 + signum)
+        return
     if _signals["defer"]:
         _signals["pending"] = signum  # raised when the critical section ends
         return
+    _signals["raised"] = 1
     raise Interrupted(signum)
 
 
@@ -304,6 +312,7 @@ def install_signal_handlers() -> None:
     A signal that was ignored when the process started (``nohup``, a background
     job of a script) stays ignored, as the caller asked.
     """
+    _signals.update(defer=0, pending=None, raised=0)
     for sig in (signal.SIGINT, signal.SIGTERM):
         if signal.getsignal(sig) is not signal.SIG_IGN:
             signal.signal(sig, _on_signal)
@@ -323,6 +332,7 @@ def deferred_signals() -> Iterator[None]:
         pending = _signals["pending"]
         if not _signals["defer"] and pending is not None:
             _signals["pending"] = None
+            _signals["raised"] = 1
             raise Interrupted(pending)
 
 
@@ -437,15 +447,29 @@ def _sibling(target: Path, tag: str) -> Path:
 
 
 def _remove_stale(target: Path, kind: str) -> None:
-    """Remove ``.NAME.partial-*`` and ``.NAME.old-*`` siblings left by a killed shoal.
+    """Clear the ``.NAME.partial-*`` and ``.NAME.old-*`` siblings that a killed shoal left.
 
-    Called with the lock held, so no live process is writing them; only folders
-    that carry shoal's marker of ``kind`` are removed.
+    Called with the lock held, so no live process is writing them. Only folders
+    that carry shoal's marker of ``kind`` are touched. An old folder set aside
+    is put back if ``target`` is missing.
     """
-    for tag in ("partial", "old"):
-        for p in target.parent.glob(f".{target.name}.{tag}-*"):
-            if p.is_dir() and not p.is_symlink() and is_shoal_folder(p, kind):
-                shutil.rmtree(p, ignore_errors=True)
+
+    def ours(p: Path) -> bool:
+        return p.is_dir() and not p.is_symlink() and is_shoal_folder(p, kind)
+
+    olds = sorted(
+        (p for p in target.parent.glob(f".{target.name}.old-*") if ours(p)),
+        key=lambda p: p.stat().st_mtime,
+    )
+    if olds and not (target.exists() or target.is_symlink()):
+        # Killed between "old aside" and "new in": the old folder is the one that is
+        # whole; put it back (the swap to come replaces it properly).
+        olds.pop().rename(target)
+    for p in olds:
+        shutil.rmtree(p, ignore_errors=True)
+    for p in target.parent.glob(f".{target.name}.partial-*"):
+        if ours(p):
+            shutil.rmtree(p, ignore_errors=True)
 
 
 @contextlib.contextmanager
