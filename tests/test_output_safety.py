@@ -447,7 +447,7 @@ def results(work, small_result):
     return write_results(result, work / "res", scenario)
 
 
-def test_report_never_overwrites_a_user_file(work, results):
+def test_report_never_overwrites_a_user_file(work, results, monkeypatch):
     mine = work / "mine.html"
     mine.write_text("<html>my own page</html>")
     res = invoke("report", results, "--output", mine)
@@ -455,13 +455,17 @@ def test_report_never_overwrites_a_user_file(work, results):
     assert mine.read_text() == "<html>my own page</html>"
     # a report shoal wrote (generator tag) may be replaced, outside a results folder too
     assert invoke("report", results, "--output", "rep.html").exit_code == 0
-    assert "<meta name='generator' content='shoal " in (work / "rep.html").read_text()
+    text = (work / "rep.html").read_text()
+    assert "<meta name='generator' content='shoal " in text
+    import shoal.report
+
+    monkeypatch.setattr(shoal.report, "build_report", lambda *a, **k: text)  # the same, faster
     assert invoke("report", results, "--output", "rep.html").exit_code == 0
     assert invoke("report", results).exit_code == 0  # inside the results folder
     assert sorted(p.name for p in work.iterdir()) == ["mine.html", "rep.html", "res"]
 
 
-def test_plot_never_replaces_a_user_folder(work, results):
+def test_plot_never_replaces_a_user_folder(work, results, monkeypatch):
     figs = work / "figs"
     figs.mkdir()
     (figs / "holiday.png").write_bytes(b"\x89PNG mine")
@@ -476,7 +480,11 @@ def test_plot_never_replaces_a_user_folder(work, results):
     (results / "figures" / "fig04_formation.png").unlink()
     assert invoke("plot", results).exit_code == 0
     assert read_marker(results / "figures")["kind"] == "figures"
+    import shoal.plots
+
+    monkeypatch.setattr(shoal.plots, "make_figures", lambda *a, **k: [])  # no drawing again
     assert invoke("plot", results).exit_code == 0  # its own: replaced
+    assert sorted(p.name for p in (results / "figures").iterdir()) == [MARKER]
     load_results(results)  # still a valid results folder
 
 
