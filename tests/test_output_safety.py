@@ -128,6 +128,7 @@ def test_run_refuses_bad_targets_before_simulating(work):
         "a" * 300: "over this filesystem's",
         "/proc/shoal-test": "pseudo-filesystem",
         "/sys/shoal-test": "pseudo-filesystem",
+        "/".join(["d" * 200] * 25): "the path is too long",
     }
     for target, why in cases.items():
         res = invoke("run", "--output", target, *FAST)
@@ -208,6 +209,19 @@ def test_default_output_parent_not_left_behind_when_refused(work):
     assert sorted(p.name for p in (work / "shoal-results").iterdir()) == ["paper"]
     res = invoke("run", *FAST, "--output", work / "new" / "deep" / "res", "--tau-max", "x")
     assert res.exit_code == 2 and not (work / "new").exists()
+
+
+def test_a_write_error_after_simulating_is_one_line_and_leaves_nothing(work, monkeypatch):
+    import shoal.output as output
+
+    def full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(output, "provenance", full)
+    res = invoke("run", "--output", "res", *FAST)
+    assert res.exit_code == 1 and "could not write res" in res.output
+    assert "No space left" in res.output and "Traceback" not in res.output
+    assert list(work.iterdir()) == []
 
 
 def test_lock_held_by_another_holder_refuses_the_run(work):

@@ -335,7 +335,7 @@ def _run_and_write(
         folder = write_results(result, folder, scenario, extra=extra, lock=False)
     except OutputTargetError as exc:  # the folder changed during the run
         raise _bad_input(str(exc)) from None
-    except OSError as exc:
+    except (OSError, RuntimeError) as exc:  # disk full, netCDF/HDF5 errors
         console.print(
             f"[red]FAILED[/red]: could not write {escape(str(folder))} ({escape(str(exc))}); "
             "nothing was written, an existing folder was left as it was"

@@ -193,6 +193,7 @@ def check_output_target(folder: str | os.PathLike, kind: str, *, option: str = "
                 f"{len(os.fsencode(part))} bytes long, over this filesystem's "
                 f"{max_name}; {fix}"
             )
+    _check_path_length(folder, f"output folder {shown}", fix)
     try:
         target = folder.resolve()
     except (OSError, RuntimeError) as exc:
@@ -254,6 +255,20 @@ def check_output_target(folder: str | os.PathLike, kind: str, *, option: str = "
     if not os.access(parent, os.W_OK | os.X_OK):
         raise OutputTargetError(f"output folder {shown}: {_show(parent)} is not writable; {fix}")
     return folder
+
+
+def _check_path_length(path: Path, what: str, fix: str) -> None:
+    # Room for the temporary sibling's suffix and the longest file name written inside.
+    whole = len(os.fsencode(os.path.abspath(path))) + 64
+    try:
+        max_path = os.pathconf(_existing_ancestor(path), "PC_PATH_MAX")
+    except (OSError, ValueError):
+        max_path = 4096
+    if whole > max_path:
+        raise OutputTargetError(
+            f"{what}: the path is too long ({whole - 64} bytes as an absolute path, and "
+            f"{max_path} is this system's limit for it and what shoal writes inside); {fix}"
+        )
 
 
 def _existing_ancestor(path: Path) -> Path:
@@ -598,6 +613,7 @@ def check_output_file(
                 f"output file {shown}: the name {_show(part, 40)!r} is "
                 f"{len(os.fsencode(part))} bytes long, over this filesystem's {max_name}; {fix}"
             )
+    _check_path_length(path, f"output file {shown}", fix)
     target = Path(os.path.abspath(path))
     for root in _PSEUDO_ROOTS:
         if Path(root) in target.resolve().parents:
