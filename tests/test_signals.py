@@ -224,3 +224,31 @@ def test_signals_at_random_moments(work):
             assert proc.returncode == EXIT[sig], (proc.returncode, err)
             assert snapshot(res) == before
         assert_no_litter(work)
+
+
+@pytest.mark.parametrize(
+    ("argv", "sig", "says"),
+    [
+        (["run"], signal.SIGINT, "nothing was written"),
+        (["sweep", "x.toml"], signal.SIGTERM, "the chunks finished so far are kept"),
+        (["validate", "paper"], signal.SIGINT, "stopped"),
+    ],
+)
+def test_the_line_says_what_is_left(argv, sig, says, monkeypatch, capsys):
+    import shoal.cli
+    from shoal import _main, safety
+
+    def interrupted(*args, **kwargs):
+        raise safety.Interrupted(sig)
+
+    monkeypatch.setattr(shoal.cli, "app", interrupted)
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        with pytest.raises(SystemExit) as info:
+            _main.main(argv)
+    finally:
+        for s, handler in saved.items():
+            signal.signal(s, handler)
+    assert info.value.code == EXIT[sig]
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and says in err and signal.Signals(sig).name in err

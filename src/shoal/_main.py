@@ -16,6 +16,9 @@ from . import safety
 
 __all__ = ["main"]
 
+# The commands whose every output goes through shoal.safety's whole-or-nothing writes.
+_WHOLE_OR_NOTHING = ("run", "plot", "report", "animate")
+
 
 def main(argv: list[str] | None = None) -> int:
     """Run the ``shoal`` command line; return (or exit with) its exit code."""
@@ -28,8 +31,14 @@ def main(argv: list[str] | None = None) -> int:
         # A second signal must not interrupt the message or the exit.
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        args = sys.argv[1:] if argv is None else argv
+        command = next((a for a in args if not a.startswith("-")), None)
         done = safety.written_paths()
-        if done:
+        if command == "sweep":  # chunks are written one by one, each whole; a rerun resumes
+            what = "the chunks finished so far are kept; run the same command again to finish"
+        elif command not in _WHOLE_OR_NOTHING:
+            what = "stopped"
+        elif done:
             what = "written whole before the signal: " + ", ".join(map(str, done))
         else:
             what = "nothing was written (any existing output was left as it was)"
