@@ -330,7 +330,12 @@ def test_a_run_killed_mid_swap_gets_its_old_folder_back(work, small_result, monk
 # The functions, adversarially
 # ---------------------------------------------------------------------------
 
-_names = st.text(alphabet=string.ascii_letters + string.digits + "._- ~/", min_size=1, max_size=40)
+_names = st.one_of(
+    st.sampled_from(["user", "user/", "user/.", "shoal", "afile", "afile/x", "user/..", "shoal/..",
+                     ".", "..", "/", "~", "/proc", "/tmp", "//", "./user"]),
+    st.text(alphabet=string.ascii_letters + string.digits + "._- ~/", min_size=1, max_size=40),
+    st.text(min_size=1, max_size=300),
+)  # fmt: skip
 
 
 @settings(max_examples=60)

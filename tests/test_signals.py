@@ -137,7 +137,7 @@ def test_signal_during_imports(work, sig):
     proc.send_signal(sig)
     out, err = assert_clean_exit(proc, sig)
     assert "nothing was written" in err
-    assert "simulated" not in out
+    assert "scenario" not in out  # stopped before the scenario was even loaded
     assert not (work / "res").exists()
     assert_no_litter(work)
 
