@@ -30,6 +30,7 @@ Also here, for every command that writes:
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import errno
 import json
@@ -303,7 +304,8 @@ class Interrupted(BaseException):
 
 
 _signals = {"defer": 0, "pending": None, "raised": 0}
-_written: list[Path] = []
+# The last paths put in place whole (for the interrupt line); bounded for long-lived processes.
+_written: collections.deque[Path] = collections.deque(maxlen=20)
 
 
 def _on_signal(signum, frame):  # noqa: ARG001 (the signal module's signature)
@@ -322,12 +324,14 @@ def _on_signal(signum, frame):  # noqa: ARG001 (the signal module's signature)
 
 
 def install_signal_handlers() -> None:
-    """Make SIGINT and SIGTERM raise :class:`Interrupted` in the main thread.
+    """Make SIGINT and SIGTERM raise :class:`Interrupted` in the main thread (and forget
+    the paths written so far: :func:`written_paths` then covers this command only).
 
     A signal that was ignored when the process started (``nohup``, a background
     job of a script) stays ignored, as the caller asked.
     """
     _signals.update(defer=0, pending=None, raised=0)
+    _written.clear()
     for sig in (signal.SIGINT, signal.SIGTERM):
         if signal.getsignal(sig) is not signal.SIG_IGN:
             signal.signal(sig, _on_signal)
