@@ -9,7 +9,10 @@ Commands (``shoal COMMAND --help`` for each):
 * ``shoal validate FILE``, ``shoal show FILE``, ``shoal scenarios``;
 * ``shoal plot RESULTS``, ``shoal report RESULTS``, ``shoal animate RESULTS``.
 
-FILE is a path or the name of a bundled scenario (``shoal scenarios``).
+FILE is the name of a bundled scenario (``shoal scenarios``) or a path: it is
+a path when it names an existing file or says so (``./x``, ``x.toml``), so a
+folder never hides a bundled name; ``bundled:NAME`` is always the bundled one.
+Output is replaced only where shoal wrote it (:mod:`shoal.safety`).
 Exit codes: 0 done, 1 a run diverged or failed, 2 bad input.
 """
 
@@ -174,7 +177,8 @@ def run(
     file: Annotated[
         str | None,
         typer.Argument(
-            help="Scenario file, or the name of a bundled scenario (default: paper).",
+            help="Scenario file, or the name of a bundled scenario (default: paper; "
+            "bundled:NAME when a file of that name is here).",
             show_default=False,
         ),
     ] = None,
