@@ -9,12 +9,16 @@ Commands (``shoal COMMAND --help`` for each):
 * ``shoal validate FILE``, ``shoal show FILE``, ``shoal scenarios``;
 * ``shoal plot RESULTS``, ``shoal report RESULTS``, ``shoal animate RESULTS``.
 
-FILE is a path or the name of a bundled scenario (``shoal scenarios``).
+FILE is the name of a bundled scenario (``shoal scenarios``) or a path: it is
+a path when it names an existing file or says so (``./x``, ``x.toml``), so a
+folder never hides a bundled name; ``bundled:NAME`` is always the bundled one.
+Output is replaced only where shoal wrote it (:mod:`shoal.safety`).
 Exit codes: 0 done, 1 a run diverged or failed, 2 bad input.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import time
@@ -23,6 +27,7 @@ from typing import Annotated
 
 import numpy as np
 import typer
+from rich.console import Console
 from rich.table import Table
 
 from .usertext import console as _console
@@ -66,6 +71,8 @@ def _load_spec(file: str | None, overrides: dict | None = None):
 
     try:
         path = find_scenario(file if file is not None else "paper")
+        if file is not None:
+            _say_which_scenario(file, path)
         spec = read_spec(path, overrides=overrides)
         scenario = resolve(spec, str(path))
     except ScenarioFileError as exc:
@@ -78,6 +85,33 @@ def _load_spec(file: str | None, overrides: dict | None = None):
             )
         raise typer.Exit(EXIT_BAD_INPUT) from None
     return spec, scenario, path
+
+
+def _say_which_scenario(arg: str, path) -> None:
+    """One line when ``arg`` could mean both a bundled scenario and a file or folder here."""
+    from .scenario_files import bundled_scenarios
+
+    # On stderr: `shoal show NAME > file.toml` must stay a clean TOML file.
+    note = Console(stderr=True, width=console.width, emoji=False).print
+    files = bundled_scenarios()
+    if arg.startswith("bundled:"):
+        return
+    if path == files.get(arg):
+        if Path(f"{arg}.toml").is_file():
+            note(
+                f"note: using the bundled scenario {plain(repr(arg))}; for the file "
+                f"{plain(arg)}.toml here, give ./{plain(arg)}.toml"
+            )
+        elif Path(arg).is_dir():
+            note(
+                f"note: using the bundled scenario {plain(repr(arg))} (the folder {plain(arg)}/ "
+                "here is not a scenario file)"
+            )
+    elif arg in files and Path(arg).is_file():
+        note(
+            f"note: using the file ./{plain(arg)} here, not the bundled scenario of that name; "
+            f"for the bundled one, give bundled:{plain(arg)}"
+        )
 
 
 def _cache_warm() -> bool:
@@ -145,13 +179,17 @@ def run(
     file: Annotated[
         str | None,
         typer.Argument(
-            help="Scenario file, or the name of a bundled scenario (default: paper).",
+            help="Scenario file, or the name of a bundled scenario (default: paper; "
+            "bundled:NAME when a file of that name is here).",
             show_default=False,
         ),
     ] = None,
     output: Annotated[
         Path | None,
-        typer.Option(help="Results folder (replaced if present) (default: shoal-results/NAME)."),
+        typer.Option(
+            help="Results folder (default: shoal-results/NAME). An existing one is replaced "
+            "only if shoal wrote it; any other folder is refused (exit 2), before simulating."
+        ),
     ] = None,
     baseline: Annotated[
         str | None,
@@ -193,9 +231,7 @@ def run(
     """
     from dataclasses import replace
 
-    from .metrics import metrics_table, table3
-    from .output import write_results
-    from .scenario_files import dump_spec
+    from .safety import OutputTargetError, check_output_target, folder_lock
 
     t_load = time.perf_counter()
     overrides = {}
@@ -231,6 +267,29 @@ def run(
     options = replace(scenario.options, threads=threads)
     scenario = replace(scenario, options=options)
     t_load = time.perf_counter() - t_load
+
+    # The target is checked and locked before any simulation: a bad one costs a
+    # line and exit 2, and a second run into the same folder is refused at once.
+    folder = output if output is not None else Path("shoal-results") / scenario.name
+    with contextlib.ExitStack() as held:
+        try:
+            check_output_target(folder, "results")
+            held.enter_context(folder_lock(folder))
+        except OutputTargetError as exc:
+            raise _bad_input(str(exc)) from None
+        _run_and_write(
+            scenario, spec, path, options, overrides, folder, t_load, all_readings, plot, report
+        )
+
+
+def _run_and_write(
+    scenario, spec, path, options, overrides, folder, t_load, all_readings, plot, report
+) -> None:
+    """The body of `shoal run` once the output folder is checked and locked."""
+    from .metrics import metrics_table, table3
+    from .output import write_results
+    from .safety import OutputTargetError
+    from .scenario_files import dump_spec
 
     console.print(
         f"scenario [bold]{plain(scenario.name)}[/bold] ({plain(str(path))}): "
@@ -278,22 +337,33 @@ def run(
             "baseline_readings": t_read,
         },
     }
-    folder = output if output is not None else Path("shoal-results") / scenario.name
-    folder = write_results(result, folder, scenario, extra=extra)
+    try:
+        folder = write_results(result, folder, scenario, extra=extra, lock=False)
+    except OutputTargetError as exc:  # the folder changed during the run
+        raise _bad_input(str(exc)) from None
+    except (OSError, RuntimeError) as exc:  # disk full, netCDF/HDF5 errors
+        console.print(
+            f"[red]FAILED[/red]: could not write {plain(str(folder))} ({plain(str(exc))}); "
+            "nothing was written, an existing folder was left as it was"
+        )
+        raise typer.Exit(EXIT_FAILED) from None
     console.print(f"results written to [bold]{plain(str(folder))}[/bold]")
     if plot or report:
         from .output import load_results
 
         res = load_results(folder)
-        if plot and res.dataset is not None:
-            from .plots import plot_results
+        try:
+            if plot and res.dataset is not None:
+                from .plots import plot_results
 
-            files = plot_results(res)
-            console.print(f"{len(files)} figures written to {plain(str(files[0].parent))}")
-        if report:
-            from .report import write_report
+                files = plot_results(res)
+                console.print(f"{len(files)} figures written to {plain(str(files[0].parent))}")
+            if report:
+                from .report import write_report
 
-            console.print(f"report written to {plain(str(write_report(res)))}")
+                console.print(f"report written to {plain(str(write_report(res)))}")
+        except (ValueError, OSError) as exc:
+            raise _bad_input(str(exc)) from None
     if result.diverged.any():
         raise typer.Exit(EXIT_FAILED)
 
@@ -367,6 +437,22 @@ def show(
         typer.echo(json.dumps(_jsonable(describe_scenario(scenario)), indent=1))
 
 
+@contextlib.contextmanager
+def _reading(results: Path):
+    """Hold a shared lock on a results folder while writing into or from it, so that
+    a `shoal run` replacing it at the same moment is refused (and we are, during one)."""
+    from .safety import FolderBusyError, folder_lock
+
+    with contextlib.ExitStack() as held:
+        try:
+            held.enter_context(folder_lock(results, shared=True))
+        except FolderBusyError as exc:
+            raise _bad_input(str(exc)) from None
+        except OSError:
+            pass  # a read-only place: nothing can replace the folder there either
+        yield
+
+
 def _load_results(folder: Path):
     from .output import ResultsError, load_results
 
@@ -387,7 +473,11 @@ def plot_cmd(
         str | None, typer.Option(help="Scheme of Figs. 4 and 9-15 (default: SC-ESO).")
     ] = None,
     output: Annotated[
-        Path | None, typer.Option(help="Folder for the figures (default: RESULTS/figures).")
+        Path | None,
+        typer.Option(
+            help="Folder for the figures (default: RESULTS/figures); an existing one is "
+            "replaced only if shoal wrote it."
+        ),
     ] = None,
     formation_every: Annotated[
         float, typer.Option(help="Draw the formation every this many seconds (Fig. 4).")
@@ -399,7 +489,8 @@ def plot_cmd(
     res = _load_results(results)
     formats = [f.strip() for f in format.split(",") if f.strip()]
     try:
-        files = plot_results(res, output, formats, dpi, scheme, formation_every)
+        with _reading(results):
+            files = plot_results(res, output, formats, dpi, scheme, formation_every)
     except ValueError as exc:
         raise _bad_input(str(exc)) from None
     for msg in res.diverged().values():
@@ -412,7 +503,11 @@ def plot_cmd(
 def report_cmd(
     results: Annotated[Path, typer.Argument(help="A results folder written by `shoal run`.")],
     output: Annotated[
-        Path | None, typer.Option(help="The HTML file (default: RESULTS/report.html).")
+        Path | None,
+        typer.Option(
+            help="The HTML file (default: RESULTS/report.html); an existing file is "
+            "replaced only if shoal wrote it."
+        ),
     ] = None,
     scheme: Annotated[
         str | None, typer.Option(help="Scheme of Figs. 4 and 9-15 (default: SC-ESO).")
@@ -423,7 +518,8 @@ def report_cmd(
 
     res = _load_results(results)
     try:
-        path = write_report(res, output, scheme)
+        with _reading(results):
+            path = write_report(res, output, scheme)
     except ValueError as exc:
         raise _bad_input(str(exc)) from None
     for c in claim_checks(res, scheme):  # the scheme of the report, not always SC-ESO
@@ -443,7 +539,11 @@ def animate_cmd(
     frames: Annotated[int, typer.Option(help="Number of frames.")] = 150,
     dpi: Annotated[int, typer.Option(help="Resolution.")] = 80,
     output: Annotated[
-        Path | None, typer.Option(help="Folder for the files (default: RESULTS).")
+        Path | None,
+        typer.Option(
+            help="Folder for the files (default: RESULTS); existing animation files are "
+            "replaced only if shoal wrote them."
+        ),
     ] = None,
 ) -> None:
     """Animate the formation along the path: hull shapes with heading (GIF, MP4 with ffmpeg)."""
@@ -451,7 +551,8 @@ def animate_cmd(
 
     res = _load_results(results)
     try:
-        files = animate_results(res, output, scheme, format, fps, frames, dpi)
+        with _reading(results):
+            files = animate_results(res, output, scheme, format, fps, frames, dpi)
     except ValueError as exc:
         raise _bad_input(str(exc)) from None
     for f in files:
