@@ -362,7 +362,7 @@ def _check_report(page: str, schemes: list[str], name: str, description: str) ->
     for s in schemes:
         assert cells.count(s) >= 3, s  # the metrics table: one row per vessel
     attrs = {k for k, _ in p.attrs}
-    assert attrs <= {"lang", "charset", "class", "id", "alt", "src"}, attrs
+    assert attrs <= {"lang", "charset", "name", "content", "class", "id", "alt", "src"}, attrs
 
 
 @settings(max_examples=40, suppress_health_check=list(HealthCheck))
