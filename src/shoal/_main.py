@@ -48,6 +48,12 @@ def main(argv: list[str] | None = None) -> int:
             pass
         print(f"shoal: interrupted by {exc.name}; {what}", file=sys.stderr, flush=True)
         raise SystemExit(exc.exit_code) from None
+    finally:
+        # The command is over (done, failed or interrupted): a signal from now on
+        # must not kill the exit. Python resets its own handlers to the default
+        # (terminate) while it shuts down, but leaves ignored signals ignored.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
     return 0
 
 
