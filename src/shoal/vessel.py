@@ -42,6 +42,7 @@ __all__ = [
     "VesselParameters",
     "CYBERSHIP2_FU2021",
     "PARAMETER_SETS",
+    "mass_matrix_problem",
     "model_vector",
     "rotation_matrix",
     "yaw_skew",
@@ -103,11 +104,9 @@ class VesselParameters:
         for f in fields(self):
             if f.name != "source" and not math.isfinite(getattr(self, f.name)):
                 raise ValueError(f"{f.name} must be finite, got {getattr(self, f.name)!r}")
-        if self.m22 * self.m33 - self.m23 * self.m32 <= 0:
-            raise ValueError(
-                "m22*m33 - m23*m32 must be positive for an invertible mass matrix M; "
-                f"got m22={self.m22}, m33={self.m33}, m23={self.m23}, m32={self.m32}"
-            )
+        problem = mass_matrix_problem(self)
+        if problem is not None:
+            raise ValueError(problem)
 
     def coefficients(self) -> dict[str, float]:
         """The ten numeric coefficients by name."""
@@ -119,6 +118,45 @@ class VesselParameters:
         """Every coefficient multiplied by ``factor`` (the plant/nominal split, Eq. 36)."""
         scaled = {k: v * factor for k, v in self.coefficients().items()}
         return replace(self, **scaled, source=f"{factor:g} x ({self.source})")
+
+
+def mass_matrix_problem(p: VesselParameters, symmetric: bool = False) -> str | None:
+    """Why ``p``'s inertia matrix M is not physically valid, or None if it is.
+
+    M = [[m11, 0, 0], [0, m22, m23], [0, m32, m33]] (kg, kg m, kg m^2) must be
+    invertible and positive definite: the kinetic energy nu^T M nu / 2 is
+    positive for every velocity nu != 0, i.e. the symmetric part (M + M^T) / 2
+    has a Cholesky factor. A positive determinant is not enough (m23 = 40,
+    m32 = 0 on Table 1 has one and is indefinite). With ``symmetric`` M must
+    also equal M^T, which the observer and controller need: their design rests
+    on Mbar = R M R^T being a symmetric Lyapunov weight and on Mbar_dot - 2 Cbar
+    being skew-symmetric (property (b)), true only for M = M^T.
+    """
+    m22, m33, m23, m32 = p.m22, p.m33, p.m23, p.m32
+    got = f"m22 = {m22:.6g}, m33 = {m33:.6g}, m23 = {m23:.6g}, m32 = {m32:.6g}"
+    if m22 * m33 - m23 * m32 <= 0:
+        return f"m22*m33 - m23*m32 must be positive for an invertible mass matrix M; got {got}"
+    a = 0.5 * (m23 + m32)
+    sym = np.array([[p.m11, 0.0, 0.0], [0.0, m22, a], [0.0, a, m33]])
+    try:
+        np.linalg.cholesky(sym)
+        definite = True
+    except np.linalg.LinAlgError:
+        definite = False
+    if not definite:
+        eig = ", ".join(f"{e:.4g}" for e in np.linalg.eigvalsh(sym))
+        return (
+            f"the mass matrix M is not positive definite: (M + M^T)/2 has eigenvalues {eig} "
+            f"({got}); expected ((m23 + m32)/2)^2 < m22*m33 = {m22 * m33:.6g}, e.g. "
+            "m23 = m32 as in Table 1 (1.0115)"
+        )
+    if symmetric and abs(m23 - m32) > 1e-9 * math.sqrt(m22 * m33):
+        return (
+            f"the nominal mass matrix M is not symmetric (m23 = {m23:.6g}, m32 = {m32:.6g}); "
+            "the observer and controller need M = M^T (their Lyapunov design uses "
+            "Mbar = R M R^T): expected m23 = m32 (an asymmetric plant may be given as plant)"
+        )
+    return None
 
 
 CYBERSHIP2_FU2021 = VesselParameters(
