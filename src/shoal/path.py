@@ -29,7 +29,21 @@ from ._jit import kernel
 
 __all__ = [
     "Line", "Arc", "Path", "paper_u_path", "straight_line", "circle", "SEG_SIZE", "LEADER_SIZE",
+    "MAX_LENGTH", "MAX_TURN", "MIN_RADIUS", "MIN_SPEED", "MAX_SPEED",
 ]  # fmt: skip
+
+# Bounds of a path's geometry. Beyond them float64 loses the resolution the engine
+# needs (1e-7 m at 1e9 m, 1e-10 rad at 1e6 rad), or the numbers overflow.
+MAX_LENGTH = 1.0e9
+"""Longest path, line, radius and largest coordinate (m)."""
+MAX_TURN = 1.0e6
+"""Largest arc angle and heading magnitude (rad)."""
+MIN_RADIUS = 1.0e-3
+"""Smallest arc radius (m)."""
+MIN_SPEED = 1.0e-6
+"""Slowest leader (m/s)."""
+MAX_SPEED = 1.0e3
+"""Fastest leader (m/s)."""
 
 # Segment row layout for the kernels.
 SEG_S0, SEG_X0, SEG_Y0, SEG_PSI0, SEG_KAPPA, SEG_LENGTH, SEG_COS0, SEG_SIN0 = range(8)
@@ -89,21 +103,43 @@ class Path:
             raise ValueError(
                 f"path start must be three finite numbers (x, y, psi), got {self.start}"
             )
+        x, y, psi = self.start
+        if max(abs(x), abs(y)) > MAX_LENGTH or abs(psi) > MAX_TURN:
+            raise ValueError(
+                f"path start must be within {MAX_LENGTH:g} m and {MAX_TURN:g} rad of 0, "
+                f"got {self.start}"
+            )
         if not self.segments:
             raise ValueError("a path needs at least one segment")
         for i, seg in enumerate(self.segments):
             if isinstance(seg, Arc):
-                if not (seg.radius > 0 and math.isfinite(seg.radius)):
-                    raise ValueError(f"segments[{i}]: arc radius must be > 0, got {seg.radius}")
-                if not (seg.angle != 0 and math.isfinite(seg.angle)):
-                    raise ValueError(f"segments[{i}]: arc angle must be non-zero, got {seg.angle}")
+                if not (MIN_RADIUS <= seg.radius <= MAX_LENGTH):
+                    raise ValueError(
+                        f"segments[{i}]: arc radius must be in [{MIN_RADIUS:g}, {MAX_LENGTH:g}] "
+                        f"m, got {seg.radius}"
+                    )
+                if not (seg.angle != 0 and abs(seg.angle) <= MAX_TURN):
+                    raise ValueError(
+                        f"segments[{i}]: arc angle must be non-zero and at most {MAX_TURN:g} rad "
+                        f"in magnitude, got {seg.angle}"
+                    )
             elif isinstance(seg, Line):
-                if not (seg.length > 0 and math.isfinite(seg.length)):
-                    raise ValueError(f"segments[{i}]: line length must be > 0, got {seg.length}")
+                if not (0 < seg.length <= MAX_LENGTH):
+                    raise ValueError(
+                        f"segments[{i}]: line length must be in (0, {MAX_LENGTH:g}] m, "
+                        f"got {seg.length}"
+                    )
             else:
                 raise TypeError(f"segments[{i}] must be a Line or an Arc, got {type(seg).__name__}")
-        if not (self.speed > 0 and math.isfinite(self.speed)):
-            raise ValueError(f"path speed must be > 0 m/s, got {self.speed}")
+        if not (MIN_SPEED <= self.speed <= MAX_SPEED):
+            raise ValueError(
+                f"path speed must be in [{MIN_SPEED:g}, {MAX_SPEED:g}] m/s, got {self.speed}"
+            )
+        # the sum of bounded segments may still be absurd (or, unbounded, overflow to inf)
+        if not self.length <= MAX_LENGTH:
+            raise ValueError(
+                f"the path is {self.length:.4g} m long; expected at most {MAX_LENGTH:g} m"
+            )
 
     @property
     def length(self) -> float:
