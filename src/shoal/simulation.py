@@ -25,6 +25,7 @@ import math
 import time as _time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from fractions import Fraction
 
 import numba
 import numpy as np
@@ -62,6 +63,9 @@ __all__ = [
     "simulate",
     "CHANNELS",
     "METRIC_FIELDS",
+    "MAX_STEPS",
+    "step_count",
+    "run_cost",
 ]
 
 CHANNELS: dict[str, tuple[int, str, str]] = {
@@ -97,6 +101,65 @@ _MI = {name: i for i, name in enumerate(METRIC_FIELDS)}
 _S_DT, _S_NSTEPS, _S_REC, _S_FORM, _S_TRANS, _S_EST = range(6)
 _S_MAXSPEED, _S_MAXYAW, _S_MAXPOS, _S_MAXOBS = range(6, 10)
 _N_SETTINGS = 10
+
+MAX_STEPS = 100_000_000
+"""Most RK4 steps a run may take (t_end / dt): about a minute of engine time per vessel."""
+_STEP_SECONDS = 0.55e-6
+# engine time per vessel and RK4 step on one core: the paper's run (3 vessels, 31416
+# steps) takes about 50 ms (README, Speed); only for the estimates in messages
+RECORD_BYTES = N_CHANNELS * 8
+"""Bytes of one record of one vessel (27 float64 channels)."""
+
+
+def step_count(t_end: float, dt: float) -> int:
+    """round(t_end / dt): the number of RK4 steps, exact for any positive floats.
+
+    Below 2^53 this is the engine's historical count, the float quotient rounded
+    (it differs from the exact quotient's rounding only within an ulp of a
+    half-integer, and changing it would change results). Above, or where the
+    float quotient overflows (dt = 5e-324), the quotient of the two floats is
+    taken exactly as a fraction, so the count is the true one, never inf.
+    """
+    ratio = t_end / dt
+    if math.isfinite(ratio) and ratio < 2**53:
+        return int(round(ratio))
+    return round(Fraction(t_end) / Fraction(dt))
+
+
+def _duration(seconds: float) -> str:
+    for unit, size in (("years", 365.25 * 86400), ("days", 86400), ("h", 3600), ("min", 60)):
+        if seconds >= size:
+            return f"{seconds / size:.3g} {unit}"
+    return f"{seconds:.2g} s"
+
+
+def _size(n_bytes: float) -> str:
+    for unit, size in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20)):
+        if n_bytes >= size:
+            return f"{n_bytes / size:.3g} {unit}"
+    return f"{n_bytes:.0f} bytes"
+
+
+def run_cost(n_steps: int, record_every: int, n_vessels: int = 1, n_runs: int = 1) -> str:
+    """Words estimating a batch's engine time (one core) and its records' memory."""
+    cost = f"about {_duration(float(n_steps) * n_vessels * n_runs * _STEP_SECONDS)} of engine time"
+    if record_every:
+        size = (n_steps // record_every + 1) * n_vessels * n_runs * RECORD_BYTES
+        cost += f" and {_size(float(size))} of records"
+    what = f"{n_runs} run{'s' * (n_runs != 1)} of {n_vessels} vessel{'s' * (n_vessels != 1)}"
+    return f"{cost} for {what}"
+
+
+def _record_ratio_problem(record_interval: float, dt: float) -> str | None:
+    """Why record_interval is not a whole multiple of dt (>= 1), or None."""
+    ratio = record_interval / dt
+    if math.isfinite(ratio):
+        bad = abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1
+    else:  # dt = 5e-324: compare exactly
+        exact = Fraction(record_interval) / Fraction(dt)
+        bad = abs(exact - round(exact)) > Fraction(1, 10**6)
+    return "must be a whole multiple of dt" if bad else None
+
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
@@ -154,21 +217,28 @@ class SimulationOptions:
             raise ValueError(f"dt must be a positive step in seconds, got {self.dt}")
         if not (self.t_end > 0 and math.isfinite(self.t_end)):
             raise ValueError(f"t_end must be positive (s), got {self.t_end}")
-        if self.record_interval < 0:
+        if not (self.record_interval >= 0 and math.isfinite(self.record_interval)):
             raise ValueError(f"record_interval must be >= 0 s, got {self.record_interval}")
-        if self.record_interval > 0:
-            ratio = self.record_interval / self.dt
-            if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
-                raise ValueError(
-                    f"record_interval ({self.record_interval} s) must be a whole multiple of "
-                    f"dt ({self.dt} s)"
-                )
+        n = step_count(self.t_end, self.dt)
+        if n < 1:
+            raise ValueError(f"dt ({self.dt:g} s) must not exceed t_end ({self.t_end:g} s)")
+        if self.record_interval > 0 and _record_ratio_problem(self.record_interval, self.dt):
+            raise ValueError(
+                f"record_interval ({self.record_interval} s) must be a whole multiple of "
+                f"dt ({self.dt} s)"
+            )
+        if n > MAX_STEPS:
+            raise ValueError(
+                f"t_end / dt = {n:,} steps (t_end = {self.t_end:g} s, dt = {self.dt:g} s); "
+                f"expected at most {MAX_STEPS:,}: {run_cost(n, self.record_every)}; "
+                "a larger dt or a shorter t_end"
+            )
         if self.threads is not None and self.threads < 1:
             raise ValueError(f"threads must be >= 1, got {self.threads}")
 
     @property
     def n_steps(self) -> int:
-        return int(round(self.t_end / self.dt))
+        return step_count(self.t_end, self.dt)
 
     @property
     def record_every(self) -> int:
