@@ -87,12 +87,31 @@ from pydantic import (
 from .controllers import Backstepping
 from .disturbances import MONOMIALS, NO_DISTURBANCE, PAPER_DISTURBANCE, DisturbanceModel
 from .observers import ESO, HGO, PRINTED_ESO_GAINS, NoObserver, bandwidth_gains
-from .path import SEG_PSI0, SEG_X0, SEG_Y0, Arc, Line
+from .path import (
+    MAX_LENGTH,
+    MAX_SPEED,
+    MAX_TURN,
+    MIN_RADIUS,
+    MIN_SPEED,
+    SEG_PSI0,
+    SEG_X0,
+    SEG_Y0,
+    Arc,
+    Line,
+)
 from .path import Path as LeaderPath
 from .saturation import SaturationKind
 from .scenarios import BaselineReading, Scenario, Scheme, Vessel
-from .simulation import DivergenceCriteria, SimulationOptions
-from .vessel import PARAMETER_SETS, CbarReading, VesselParameters
+from .simulation import (
+    MAX_STEPS,
+    RECORD_BYTES,
+    DivergenceCriteria,
+    SimulationOptions,
+    _record_ratio_problem,
+    run_cost,
+    step_count,
+)
+from .vessel import PARAMETER_SETS, CbarReading, VesselParameters, mass_matrix_problem
 
 __all__ = [
     "ScenarioFileError",
@@ -108,13 +127,23 @@ __all__ = [
     "PAPER_SCHEME_NAMES",
     "MAX_STEPS",
     "MAX_RECORD_BYTES",
+    "MAX_MAGNITUDE",
+    "clip_text",
 ]
 
 PAPER_SCHEME_NAMES = ("SC-ESO", "ESO", "HGO", "none")
-MAX_STEPS = 100_000_000
-"""Most RK4 steps a scenario may ask for (t_end / dt)."""
 MAX_RECORD_BYTES = 4 * 2**30
 """Most memory the recorded time series of a scenario may need (bytes)."""
+MAX_MAGNITUDE = 1.0e15
+"""Largest magnitude of any number in a scenario file: products of two stay far from overflow."""
+_ECHO = 80  # characters of user text echoed in a message
+_BOM = "\ufeff"
+
+
+def clip_text(text: str, limit: int = _ECHO) -> str:
+    """``text`` as is up to ``limit`` characters, else its start + ``"... (N characters)"``."""
+    text = str(text)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text):,} characters)"
 
 
 # ---------------------------------------------------------------------------
@@ -133,9 +162,14 @@ class ScenarioFileError(ValueError):
     """
 
     def __init__(self, source: str, problems: list[tuple[str, str]]):
-        self.source = str(source)
-        self.problems = list(problems)
+        # user text echoed whole could flood a terminal (a 100,000-character key or
+        # file name): fields and sources are capped; messages cap their own echoes
+        self.source = clip_text(source, 240)
+        self.problems = [(clip_text(f, 160), clip_text(m, 2000)) for f, m in problems]
         super().__init__(str(self))
+
+    def __reduce__(self):  # picklable (a Dask worker sends it back)
+        return (type(self), (self.source, self.problems))
 
     def __str__(self) -> str:
         n = len(self.problems)
@@ -162,7 +196,7 @@ def parse_quantity(text: str) -> float:
     """``"40 pi"`` -> 40 pi, ``"-pi/2"`` -> -pi/2, ``"1 deg"`` -> radians(1), ``"2.5"`` -> 2.5."""
     m = _QUANTITY.match(text)
     if not m or not (m["num"] or m["unit"]):
-        raise ValueError(f"expected {_QUANTITY_HELP}, got {text!r}")
+        raise ValueError(f"expected {_QUANTITY_HELP}, got {clip_text(repr(text))}")
     value = float(m["num"]) if m["num"] else 1.0
     if m["unit"] == "pi":
         value = value * math.pi
@@ -171,10 +205,12 @@ def parse_quantity(text: str) -> float:
     if m["den"]:
         den = float(m["den"])
         if den == 0:
-            raise ValueError(f"division by zero in {text!r}")
+            raise ValueError(f"division by zero in {clip_text(repr(text))}")
         value = value / den
     if m["sign"] == "-":
         value = -value
+    if not math.isfinite(value):  # "1e400", "1e308 pi"
+        raise ValueError(f"{clip_text(repr(text))} overflows; expected a finite number")
     return value
 
 
@@ -193,10 +229,20 @@ def _triple_in(value: Any) -> Any:
     return value
 
 
-Num = Annotated[float, BeforeValidator(_number_in), Field(strict=True)]
-Positive = Annotated[float, BeforeValidator(_number_in), Field(strict=True, gt=0)]
-NonNegative = Annotated[float, BeforeValidator(_number_in), Field(strict=True, ge=0)]
+def _bounded(**bounds) -> Any:
+    """A number (or a string with pi or deg) within ``bounds`` (Pydantic's gt, ge, lt, le)."""
+    return Annotated[float, BeforeValidator(_number_in), Field(strict=True, **bounds)]
+
+
+_M = MAX_MAGNITUDE
+Num = _bounded(ge=-_M, le=_M)
+Positive = _bounded(gt=0, le=_M)
+NonNegative = _bounded(ge=0, le=_M)
+# positions (m) and headings (rad): beyond these float64 loses the engine's resolution
+Coord = _bounded(ge=-MAX_LENGTH, le=MAX_LENGTH)
+Angle = _bounded(ge=-MAX_TURN, le=MAX_TURN)
 Vec3 = tuple[Num, Num, Num]
+Pose = tuple[Coord, Coord, Angle]
 Vec2or3 = Annotated[list[Num], Field(min_length=2, max_length=3)]
 PosTriple = Annotated[tuple[Positive, Positive, Positive], BeforeValidator(_triple_in)]
 
@@ -262,7 +308,7 @@ class LineSpec(_Model):
     """A straight segment: ``length`` (m)."""
 
     type: Literal["line"]
-    length: Positive = Field(description="the segment's length (m)")
+    length: _bounded(gt=0, le=MAX_LENGTH) = Field(description="the segment's length (m)")
     start: Vec2or3 | None = None
 
 
@@ -270,8 +316,8 @@ class ArcSpec(_Model):
     """A circular arc: ``radius`` (m), ``angle`` (rad, > 0 turns left, < 0 right)."""
 
     type: Literal["arc"]
-    radius: Positive = Field(description="radius (m)")
-    angle: Num = Field(description="turn angle (rad; > 0 left, < 0 right), e.g. '-pi'")
+    radius: _bounded(ge=MIN_RADIUS, le=MAX_LENGTH) = Field(description="radius (m)")
+    angle: Angle = Field(description="turn angle (rad; > 0 left, < 0 right), e.g. '-pi'")
     start: Vec2or3 | None = None
 
     @field_validator("angle")
@@ -308,8 +354,8 @@ class PathSpec(_Model):
     segment's optional ``start`` may be from the previous segment's end.
     """
 
-    start: Vec3 = Field(description="the leader's start pose [x (m), y (m), psi (rad)]")
-    speed: Positive = 1.0
+    start: Pose = Field(description="the leader's start pose [x (m), y (m), psi (rad)]")
+    speed: _bounded(ge=MIN_SPEED, le=MAX_SPEED) = 1.0
     segments: list[Segment] = Field(
         min_length=1, description="[[path.segments]] tables of type line or arc"
     )
@@ -403,9 +449,9 @@ class FleetSpec(_Model):
 class VesselSpec(_Model):
     """One follower: initial pose (and velocity), offset, and any fleet key overridden."""
 
-    name: str | None = None
-    eta0: Vec3 = Field(description="the initial pose [x (m), y (m), psi (rad)]")
-    offset: Vec3 | None = None
+    name: Annotated[str, Field(min_length=1, max_length=80)] | None = None
+    eta0: Pose = Field(description="the initial pose [x (m), y (m), psi (rad)]")
+    offset: Pose | None = None
     nu0: Vec3 | None = None
     parameters: ParameterRef | None = None
     plant_scale: Positive | None = None
@@ -417,7 +463,7 @@ class VesselSpec(_Model):
 class FormationSpec(_Model):
     """Offsets of the followers in the leader frame (m, m, rad), and their least spacing (m)."""
 
-    offsets: list[Vec3] | None = None
+    offsets: list[Pose] | None = None
     min_separation: NonNegative = 1.0
 
 
@@ -431,7 +477,7 @@ class EsoSpec(_Model):
         message="expected 'bandwidth', 'printed' or three positive gains [l1, l2, l3]",
     ) = "bandwidth"
     bandwidth: Positive = 3.0
-    beta: Annotated[float, BeforeValidator(_number_in), Field(strict=True, gt=0, lt=1)] = 0.5
+    beta: _bounded(gt=0, lt=1) = 0.5
     delta: PosTriple = (0.1, 0.1, 0.1)
 
 
@@ -462,7 +508,9 @@ class SchemeSpec(_Model):
     ``saturation = "baseline"`` takes the S of the file's ``baseline`` reading.
     """
 
-    name: Annotated[str, Field(min_length=1)] = Field(description="the scheme's label")
+    name: Annotated[str, Field(min_length=1, max_length=80)] = Field(
+        description="the scheme's label"
+    )
     observer: Literal["eso", "hgo", "none"] = Field(description="'eso', 'hgo' or 'none'")
     saturation: Literal["sc", "identity", "clip", "baseline"] = "baseline"
 
@@ -492,7 +540,7 @@ class ScenarioFile(_Model):
         if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,79}", v):
             raise ValueError(
                 "expected a folder-safe name: up to 80 letters, digits, '-', '_' or '.', "
-                f"starting with a letter or digit; got {v!r}"
+                f"starting with a letter or digit; got {clip_text(repr(v))}"
             )
         return v
 
@@ -520,7 +568,7 @@ def _dotted(loc: tuple) -> str:
     for p in loc:
         if isinstance(p, str) and p.startswith("~"):
             continue  # a union member's tag
-        parts.append(str(p + 1) if isinstance(p, int) else str(p))
+        parts.append(str(p + 1) if isinstance(p, int) else clip_text(p))
     return ".".join(parts) or "(file)"
 
 
@@ -557,8 +605,7 @@ def _model_at(loc: tuple):
 
 
 def _describe_input(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
+    return clip_text(repr(value))
 
 
 _PHRASES = (
@@ -649,6 +696,8 @@ def _read_toml(source, text) -> dict:
             ) from None
         except OSError as exc:
             raise ScenarioFileError(str(source), [("(file)", exc.strerror or str(exc))]) from None
+    # a UTF-8 byte-order mark (some Windows editors write one) is not TOML: drop it
+    text = text.removeprefix(_BOM)
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -688,21 +737,21 @@ class _Problems:
 
 
 def _params(ref, field: str, problems: _Problems) -> VesselParameters | None:
+    """The parameters ``ref`` names or gives; M checked (symmetric too for the nominal model)."""
     if isinstance(ref, str):
         if ref not in PARAMETER_SETS:
             problems.add(
                 field,
-                f"unknown parameter set {ref!r}; expected one of "
+                f"unknown parameter set {clip_text(repr(ref))}; expected one of "
                 f"{', '.join(sorted(PARAMETER_SETS))} or a table of m11..d32",
             )
             return None
         return PARAMETER_SETS[ref]
-    if ref.m22 * ref.m33 - ref.m23 * ref.m32 <= 0:
-        problems.add(
-            field,
-            "m22*m33 - m23*m32 must be positive (an invertible mass matrix M); got "
-            f"m22={ref.m22:g}, m33={ref.m33:g}, m23={ref.m23:g}, m32={ref.m32:g}",
-        )
+    # the observer and controller use the nominal parameters, and their design needs
+    # M = M^T; a plant may be asymmetric (but its M must still be positive definite)
+    problem = mass_matrix_problem(ref, symmetric=not field.endswith(".plant"))
+    if problem is not None:
+        problems.add(field, problem)
         return None
     return VesselParameters(**ref.model_dump())
 
@@ -725,6 +774,14 @@ def _check_path(spec: PathSpec, problems: _Problems) -> LeaderPath | None:
     segments = [
         Line(s.length) if isinstance(s, LineSpec) else Arc(s.radius, s.angle) for s in spec.segments
     ]
+    length = math.fsum(seg.length for seg in segments)
+    if not length <= MAX_LENGTH:  # each segment is bounded; together they may not be
+        problems.add(
+            "path.segments",
+            f"the path is {length:.4g} m long; expected at most {MAX_LENGTH:g} m (shorter "
+            "lines, smaller radii or angles)",
+        )
+        return None
     path = LeaderPath(start=spec.start, segments=tuple(segments), speed=spec.speed)
     table = path.table()
     for i, seg in enumerate(spec.segments):
@@ -786,38 +843,46 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
 
     # --- path
     path = _check_path(spec.path, problems)
+    if path is None:  # nothing below can use it (e.g. a path 1e9 m long)
+        raise ScenarioFileError(source, problems.items)
 
     # --- time
     t_end = sim.t_end if sim.t_end is not None else path.duration
-    ratio = t_end / sim.dt
-    n_steps = round(ratio) if math.isfinite(ratio) and ratio <= MAX_STEPS else MAX_STEPS + 1
-    if not math.isfinite(t_end):
-        problems.add("simulation.t_end", f"expected a finite time span (s); got {t_end}")
-    if n_steps < 1:
-        problems.add("simulation.dt", f"must not exceed t_end ({t_end:g} s); got {sim.dt:g} s")
-    if n_steps > MAX_STEPS:
-        problems.add(
-            "simulation.dt",
-            f"t_end / dt = {n_steps:.3g} steps; expected at most {MAX_STEPS:.0e} "
-            "(a larger dt or a shorter t_end)",
-        )
+    t_field = "simulation.t_end" if sim.t_end is not None else "path (its duration)"
+    n_steps = step_count(t_end, sim.dt)  # exact: dt = 5e-324 gives the true count, not inf
+    every = 0
     if sim.record_interval > 0:
-        ratio = sim.record_interval / sim.dt
-        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+        if _record_ratio_problem(sim.record_interval, sim.dt):
             problems.add(
                 "simulation.record_interval",
                 f"must be a whole multiple of simulation.dt ({sim.dt:g} s); got "
                 f"{sim.record_interval:g} s",
             )
-        elif n_steps <= MAX_STEPS:
-            n_rec = n_steps // round(ratio) + 1
-            size = n_rec * len(spec.vessels) * len(spec.schemes) * 27 * 8
-            if size > MAX_RECORD_BYTES:
-                problems.add(
-                    "simulation.record_interval",
-                    f"the records would take {size / 2**30:.1f} GiB; expected at most "
-                    f"{MAX_RECORD_BYTES / 2**30:.0f} GiB (a larger record_interval, or 0)",
-                )
+        else:
+            every = step_count(sim.record_interval, sim.dt)
+    if n_steps < 1:
+        problems.add(
+            "simulation.dt",
+            f"must not exceed t_end ({t_end:g} s, from {t_field}); got {sim.dt:g} s",
+        )
+    elif n_steps > MAX_STEPS:
+        cost = run_cost(n_steps, every, len(spec.vessels), len(spec.schemes))
+        problems.add(
+            "simulation.dt",
+            f"t_end / dt = {n_steps:,} steps (t_end = {t_end:g} s from {t_field}, dt = "
+            f"{sim.dt:g} s); expected at most {MAX_STEPS:,}: that is {cost}; a larger dt or "
+            "a shorter t_end",
+        )
+    elif every:
+        n_rec = n_steps // every + 1
+        size = n_rec * len(spec.vessels) * len(spec.schemes) * RECORD_BYTES
+        if size > MAX_RECORD_BYTES:
+            problems.add(
+                "simulation.record_interval",
+                f"the records would take {size / 2**30:.1f} GiB ({n_rec:,} records of "
+                f"{len(spec.vessels)} vessels x {len(spec.schemes)} schemes); expected at most "
+                f"{MAX_RECORD_BYTES / 2**30:.0f} GiB (a larger record_interval, or 0)",
+            )
 
     # --- SC function
     for j in range(3):
@@ -836,8 +901,8 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
         if name in seen:
             problems.add(
                 f"schemes.{i + 1}" + ("" if isinstance(ref, str) else ".name"),
-                f"duplicate scheme name {name!r} (also schemes.{seen[name] + 1}); expected "
-                "unique names",
+                f"duplicate scheme name {clip_text(repr(name))} (also schemes."
+                f"{seen[name] + 1}); expected unique names",
             )
         seen.setdefault(name, i)
 
@@ -861,6 +926,27 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
 
     if fleet.plant is not None and fleet.plant_scale is not None:
         problems.add("fleet.plant", "give plant or plant_scale, not both")
+    vessel_names: dict[str, int] = {}
+    for i, v in enumerate(spec.vessels):
+        if v.name is None:
+            continue
+        if v.name in vessel_names:
+            problems.add(
+                f"vessels.{i + 1}.name",
+                f"duplicate vessel name {clip_text(repr(v.name))} (also vessels."
+                f"{vessel_names[v.name] + 1}); expected unique names",
+            )
+        vessel_names.setdefault(v.name, i)
+
+    def scaled(nominal, factor, field):
+        if nominal is None:
+            return None
+        try:
+            return nominal.scaled(factor)
+        except ValueError as exc:  # e.g. 1e-300 x Table 1: no longer an invertible M
+            problems.add(field, f"{factor:g} x the parameters is not a vessel: {exc}")
+            return None
+
     for i, v in enumerate(spec.vessels):
         at = f"vessels.{i + 1}"
         # offset
@@ -893,11 +979,11 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
         if v.plant is not None:
             plant = params(v.plant, f"{at}.plant")
         elif v.plant_scale is not None:
-            plant = nominal.scaled(v.plant_scale) if nominal is not None else None
+            plant = scaled(nominal, v.plant_scale, f"{at}.plant_scale")
         elif fleet.plant is not None:
             plant = params(fleet.plant, "fleet.plant")
         elif fleet.plant_scale is not None:
-            plant = nominal.scaled(fleet.plant_scale) if nominal is not None else None
+            plant = scaled(nominal, fleet.plant_scale, "fleet.plant_scale")
         else:
             plant = nominal
         vessels.append(
@@ -1090,7 +1176,11 @@ def bundled_path(name: str) -> FilePath:
 def find_scenario(name_or_path: str | FilePath) -> FilePath:
     """The path as given if it exists or looks like a path; else the bundled scenario so named."""
     p = FilePath(name_or_path)
-    if p.exists() or p.suffix == ".toml" or len(p.parts) > 1:
+    try:
+        exists = p.exists()
+    except (OSError, ValueError):  # a name too long for the file system, or with a NUL
+        exists = False
+    if exists or p.suffix == ".toml" or len(p.parts) > 1:
         return p
     files = bundled_scenarios()
     if str(name_or_path) in files:
