@@ -112,6 +112,7 @@ def sweep(
         f"{sw.n_chunks:,} chunks of {sw.chunk_size}; results in {folder}",
         highlight=False,
     )
+    console.print(_checked_line(sw), highlight=False)
     if check:
         _print_plan(sw)
         return
@@ -128,6 +129,12 @@ def sweep(
         )
     except SweepResultsError as exc:
         console.print(f"[red]bad output folder:[/red] {exc}", highlight=False)
+        raise typer.Exit(2) from None
+    except SweepFileError as exc:  # a case load_sweep did not resolve, found as it ran
+        console.print(
+            f"[red]bad sweep case:[/red] {exc}\nthe chunks finished so far are kept in {folder}",
+            highlight=False,
+        )
         raise typer.Exit(2) from None
     except KeyboardInterrupt:
         from .sweeps import chunk_files
@@ -164,6 +171,17 @@ def sweep(
         + ", ".join(f"{s} {int(r['sum'])}/{int(r['count'])}" for s, r in counts.iterrows())
     )
     console.print(f"results in [bold]{folder}[/bold]; next: shoal summarize {folder}")
+
+
+def _checked_line(sw) -> str:
+    """How many cases load_sweep resolved, and when the others are."""
+    if sw.checked_cases >= sw.n_cases:
+        return f"checked: all {sw.n_cases:,} cases resolved through the scenario loader"
+    return (
+        f"checked: {sw.checked_cases:,} of {sw.n_cases:,} cases resolved through the scenario "
+        "loader (every list and grid value, each random parameter's smallest and largest "
+        "draw, and an even spread); the others are checked as their chunk runs"
+    )
 
 
 def _print_plan(sw) -> None:

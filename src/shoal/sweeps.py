@@ -98,8 +98,10 @@ from pydantic import (
 
 from .disturbances import MONOMIALS, NO_DISTURBANCE, PAPER_DISTURBANCE, DisturbanceModel
 from .scenario_files import (
+    MAX_MAGNITUDE,
     ScenarioFile,
     ScenarioFileError,
+    clip_text,
     find_scenario,
     parse_quantity,
     parse_scenario,
@@ -131,6 +133,9 @@ __all__ = [
     "IDENTITY_COLUMNS",
     "DEFAULT_CHUNK_SIZE",
     "MAX_RUNS",
+    "SweepCaseError",
+    "sample_seeds",
+    "CHECK_ALL_CASES",
 ]
 
 DEFAULT_CHUNK_SIZE = 128
@@ -161,6 +166,14 @@ class SweepFileError(ScenarioFileError):
     """
 
 
+class SweepCaseError(SweepFileError):
+    """A case of a sweep that the scenario loader rejects, found as its chunk runs.
+
+    ``load_sweep`` resolves a bounded set of cases; the others are resolved in
+    :func:`run_chunk`, which raises this naming the case, grid point and sample.
+    """
+
+
 class SweepResultsError(RuntimeError):
     """A results folder that does not hold this sweep (or is not a sweep's at all)."""
 
@@ -168,6 +181,11 @@ class SweepResultsError(RuntimeError):
 # ---------------------------------------------------------------------------
 # The sweep file schema
 # ---------------------------------------------------------------------------
+
+
+def _q(value: Any) -> str:
+    """``repr(value)`` capped (user text in messages: 80 characters and the length)."""
+    return clip_text(repr(value))
 
 
 def _number_in(value: Any) -> Any:
@@ -178,7 +196,12 @@ def _number_in(value: Any) -> Any:
     return value
 
 
-Number = Annotated[float, BeforeValidator(_number_in), Field(strict=True)]
+# bounded like the scenario file's numbers, so that high - low, or mean + k std, is finite
+Number = Annotated[
+    float,
+    BeforeValidator(_number_in),
+    Field(strict=True, ge=-MAX_MAGNITUDE, le=MAX_MAGNITUDE),
+]
 _PATH_RE = r"^[A-Za-z0-9_*-]+(\.[A-Za-z0-9_*-]+)*$"
 
 
@@ -224,7 +247,10 @@ class ParameterSpec(_Model):
     low: Number | None = None
     high: Number | None = None
     mean: Number | None = None
-    std: Annotated[float, BeforeValidator(_number_in), Field(strict=True, gt=0)] | None = None
+    std: (
+        Annotated[float, BeforeValidator(_number_in), Field(strict=True, gt=0, le=MAX_MAGNITUDE)]
+        | None
+    ) = None
     operation: Literal["set", "add", "scale"] = "set"
     independent: Annotated[bool, Field(strict=True)] = False
 
@@ -359,8 +385,7 @@ def _problems_from(exc: ValidationError) -> list[tuple[str, str]]:
             if msg.startswith("Value error, "):
                 msg = msg[len("Value error, ") :]
             if "input" in err and not isinstance(err["input"], dict):
-                text = repr(err["input"])
-                msg += f"; got {text if len(text) <= 60 else text[:57] + '...'}"
+                msg += f"; got {_q(err['input'])}"
         problems.append((_dotted(loc), msg))
     return problems
 
@@ -392,9 +417,9 @@ def _is_numeric(v: Any) -> bool:
 
 def _kind(v: Any) -> str:
     if isinstance(v, str):
-        return f"the text {v!r}"
+        return f"the text {_q(v)}"
     if _is_number(v):
-        return f"the number {v!r}"
+        return f"the number {_q(v)}"
     if isinstance(v, bool):
         return "a boolean"
     return f"a {type(v).__name__}"
@@ -498,14 +523,14 @@ class _Tree:
                 else:
                     raise _PathError(
                         f"{_fmt(trail)} is a list; expected an item number (1 to {len(node)}) "
-                        f"or *, got {tok!r}"
+                        f"or *, got {_q(tok)}"
                     )
                 labels = [str(k + 1) for k in keys]
             elif isinstance(node, dict):
                 keys = list(node) if tok == "*" else [tok]
                 labels = [str(k) for k in keys]
             else:
-                raise _PathError(f"{_fmt(trail)} is {_kind(node)}; it has no {tok!r} inside")
+                raise _PathError(f"{_fmt(trail)} is {_kind(node)}; it has no {_q(tok)} inside")
             if not keys:
                 raise _PathError(f"{_fmt(trail)} is empty; * matches nothing")
             for key, label in zip(keys, labels, strict=True):
@@ -564,7 +589,7 @@ def _combine(old: Any, value: Any, operation: str, where: str) -> Any:
             return [op(a, value) for a in old]
         if isinstance(value, list) and len(value) == len(old) and _is_numeric(value):
             return [op(a, b) for a, b in zip(old, value, strict=True)]
-    raise _PathError(f"{where} is {_kind(old)}; cannot {operation} {value!r} to it")
+    raise _PathError(f"{where} is {_kind(old)}; cannot {operation} {_q(value)} to it")
 
 
 def apply_value(data: dict, leaves: Sequence[Trail], value: Any, operation: str) -> None:
@@ -612,6 +637,118 @@ def sample_seed(seed: int, sample: int) -> int:
     """The seed of Monte-Carlo sample ``sample`` of a sweep with ``seed`` (63 bits)."""
     state = np.random.SeedSequence([int(seed), int(sample)]).generate_state(1, dtype=np.uint64)
     return int(state[0] >> np.uint64(1))
+
+
+# NumPy's SeedSequence (pool of 4 uint32 words) and PCG64 (128-bit LCG, XSL-RR output),
+# written out in vectorised uint arithmetic so that a million samples' seeds and draws
+# cost a second, not a Generator each. The tests check them bit for bit against NumPy's.
+_U32 = np.uint32
+_U64 = np.uint64
+_LOW32 = _U64(0xFFFFFFFF)
+_SS_INIT_A, _SS_MULT_A = 0x43B0D7E5, 0x931E8875
+_SS_INIT_B, _SS_MULT_B = 0x8B51F9DD, 0x58F38DED
+_SS_MIX_L, _SS_MIX_R = 0xCA01F9DD, 0x4973F715
+_PCG_MULT = (0x2360ED051FC65DA4, 0x4385DF649FCCF645)  # PCG_DEFAULT_MULTIPLIER_128 (high, low)
+_BLOCK = 1 << 13  # samples per block: 64 KiB arrays stay in cache (measured best, 4-16 Ki)
+
+
+def _uint32_words(n: int) -> list[int]:
+    """The uint32 words SeedSequence makes of a non-negative int (little end first)."""
+    words = []
+    while True:
+        words.append(n & 0xFFFFFFFF)
+        n >>= 32
+        if not n:
+            return words
+
+
+def _seed_sequence_state(entropy: list, n_words: int) -> list[np.ndarray]:
+    """``SeedSequence(entropy).generate_state(n_words, uint32)``, one column per sample.
+
+    ``entropy`` holds at most 4 uint32 words, each a scalar or an array over samples.
+    """
+    hash_a = [_SS_INIT_A]
+
+    def hashmix(value):
+        value = value ^ _U32(hash_a[0])
+        hash_a[0] = (hash_a[0] * _SS_MULT_A) & 0xFFFFFFFF
+        value = value * _U32(hash_a[0])
+        return value ^ (value >> _U32(16))
+
+    def mix(x, y):
+        r = _U32(_SS_MIX_L) * x - _U32(_SS_MIX_R) * y
+        return r ^ (r >> _U32(16))
+
+    shape = np.broadcast_shapes(*(np.shape(e) for e in entropy))
+    words = [np.broadcast_to(np.asarray(e, dtype=_U32), shape) for e in entropy]
+    words += [np.zeros(shape, _U32)] * (4 - len(words))  # the pool is hashed out with zeros
+    with np.errstate(over="ignore"):
+        pool = [hashmix(w) for w in words]
+        for src in range(4):
+            for dst in range(4):
+                if src != dst:
+                    pool[dst] = mix(pool[dst], hashmix(pool[src]))
+        hash_b, out = _SS_INIT_B, []
+        for i in range(n_words):
+            value = pool[i % 4] ^ _U32(hash_b)
+            hash_b = (hash_b * _SS_MULT_B) & 0xFFFFFFFF
+            value = value * _U32(hash_b)
+            out.append(value ^ (value >> _U32(16)))
+    return out
+
+
+def _join64(words: list[np.ndarray], i: int) -> np.ndarray:
+    return words[2 * i].astype(_U64) | (words[2 * i + 1].astype(_U64) << _U64(32))
+
+
+def sample_seeds(seed: int, samples: np.ndarray) -> np.ndarray:
+    """:func:`sample_seed` of many samples at once (uint64; the same numbers, bit for bit)."""
+    samples = np.asarray(samples, dtype=np.int64)
+    if samples.size and not (samples.min() >= 0 and samples.max() < 2**32):
+        raise ValueError("sample indices must be in [0, 2^32)")
+    entropy = [_U32(w) for w in _uint32_words(int(seed))] + [samples.astype(_U32)]
+    state = _seed_sequence_state(entropy, 2)
+    return _join64(state, 0) >> _U64(1)
+
+
+def _mul128(hi, lo, const):
+    """(hi, lo) * const mod 2^128, for uint64 arrays and a (high, low) constant."""
+    c_hi, c_lo = _U64(const[0]), _U64(const[1])
+    a0, a1 = lo & _LOW32, lo >> _U64(32)
+    b0, b1 = c_lo & _LOW32, c_lo >> _U64(32)
+    p00, p01, p10, p11 = a0 * b0, a0 * b1, a1 * b0, a1 * b1
+    mid = (p00 >> _U64(32)) + (p01 & _LOW32) + (p10 & _LOW32)
+    top = p11 + (p01 >> _U64(32)) + (p10 >> _U64(32)) + (mid >> _U64(32))
+    return top + hi * c_lo + lo * c_hi, lo * c_lo
+
+
+def _add128(a_hi, a_lo, b_hi, b_lo):
+    lo = a_lo + b_lo
+    return a_hi + b_hi + (lo < a_lo).astype(_U64), lo
+
+
+def _pcg64_uniforms(seeds: np.ndarray, d: int) -> np.ndarray:
+    """``default_rng(seed).random(d)`` for each seed (a 63-bit uint64), as columns (d, n)."""
+    n = seeds.shape[0]
+    # default_rng(seed): PCG64(SeedSequence(seed)), seeded with generate_state(4, uint64)
+    # as (state high, state low, increment high, increment low)
+    entropy = [(seeds & _LOW32).astype(_U32), (seeds >> _U64(32)).astype(_U32)]
+    words = _seed_sequence_state(entropy, 8)
+    s_hi, s_lo, i_hi, i_lo = (_join64(words, i) for i in range(4))
+    with np.errstate(over="ignore"):
+        inc_hi = (i_hi << _U64(1)) | (i_lo >> _U64(63))
+        inc_lo = (i_lo << _U64(1)) | _U64(1)
+        zero = np.zeros(n, _U64)
+        hi, lo = _add128(zero, zero, inc_hi, inc_lo)  # srandom: state 0, one step ...
+        hi, lo = _add128(hi, lo, s_hi, s_lo)  # ... plus the seed, one more step
+        hi, lo = _add128(*_mul128(hi, lo, _PCG_MULT), inc_hi, inc_lo)
+        out = np.empty((d, n))
+        for j in range(d):
+            hi, lo = _add128(*_mul128(hi, lo, _PCG_MULT), inc_hi, inc_lo)
+            x, rot = hi ^ lo, hi >> _U64(58)
+            x = (x >> rot) | (x << ((_U64(64) - rot) & _U64(63)))
+            out[j] = (x >> _U64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)
+    return out
 
 
 def _ndtri(p: np.ndarray) -> np.ndarray:
@@ -717,6 +854,7 @@ class Sweep:
     vessels_per_case: np.ndarray  # (n_cases,)
     column_types: dict[str, str] = field(default_factory=dict)
     fingerprint: str = ""
+    checked_cases: int = 0  # cases resolved by load_sweep (the others: as their chunk runs)
 
     @property
     def name(self) -> str:
@@ -863,6 +1001,7 @@ def read_sweep(path: str | Path, text: str | None = None) -> SweepFile:
             raise SweepFileError(source, [("(file)", f"not UTF-8 text ({exc.reason})")]) from None
         except OSError as exc:
             raise SweepFileError(source, [("(file)", exc.strerror or str(exc))]) from None
+    text = text.removeprefix("\ufeff")  # a UTF-8 byte-order mark is not TOML: drop it
     try:
         data = tomllib.loads(text)
     except (tomllib.TOMLDecodeError, ValueError, RecursionError) as exc:
@@ -1046,7 +1185,7 @@ def load_sweep(
         if ps.operation != "set" and ps.kind != "random":
             bad = [v for v in values if not (_is_number(v) or _is_numeric(v))]
             if bad:
-                problems.append((f"{at}.values", f"{ps.operation} needs numbers; got {bad[0]!r}"))
+                problems.append((f"{at}.values", f"{ps.operation} needs numbers; got {_q(bad[0])}"))
                 continue
         groups = (
             [(".".join(t), (t,)) for t in leaves]
@@ -1079,12 +1218,14 @@ def load_sweep(
     seen_leaves: dict[Trail, str] = {}
     for p in params:
         if p.name in IDENTITY_COLUMNS:
-            problems.append((f"{p.field}.name", f"{p.name!r} is a column of every result; rename"))
+            problems.append(
+                (f"{p.field}.name", f"{_q(p.name)} is a column of every result; rename")
+            )
         if p.name in seen_names and seen_names[p.name] != p.field:
             problems.append(
                 (
                     f"{p.field}.name",
-                    f"column {p.name!r} is also {seen_names[p.name]}; expected unique",
+                    f"column {_q(p.name)} is also {seen_names[p.name]}; expected unique",
                 )
             )
         seen_names.setdefault(p.name, p.field)
@@ -1130,12 +1271,12 @@ def load_sweep(
                 problems.append(
                     (
                         f"metrics.{j + 1}",
-                        f"unknown metric {m!r}{hint}; expected one of: " + ", ".join(available),
+                        f"unknown metric {_q(m)}{hint}; expected one of: " + ", ".join(available),
                     )
                 )
         clash = [m for m in spec.metrics if m in names]
         for m in clash:
-            problems.append(("metrics", f"{m!r} is also a parameter's column name"))
+            problems.append(("metrics", f"{_q(m)} is also a parameter's column name"))
     metrics = tuple(spec.metrics) if spec.metrics is not None else available
     size = chunk_size if chunk_size is not None else spec.chunk_size or DEFAULT_CHUNK_SIZE
     if size < 1:
@@ -1152,11 +1293,9 @@ def load_sweep(
     grid_params = [p for p in params if p.kind != "random"]
     grid_values = tuple(itertools.product(*(p.values for p in grid_params)))
     u = _uniforms(spec.seed, n_samples, len(randoms), spec.sampling)
-    random_values = (
-        np.column_stack([p.from_uniform(u[:, j]) for j, p in enumerate(randoms)])
-        if randoms
-        else np.zeros((n_samples, 0))
-    )
+    random_values = u  # mapped in place, column by column (u is column-major)
+    for j, p in enumerate(randoms):
+        random_values[:, j] = p.from_uniform(u[:, j])
     sweep = Sweep(
         spec=spec,
         source=source,
@@ -1169,8 +1308,9 @@ def load_sweep(
         chunk_size=size,
         grid_values=grid_values,
         random_values=random_values,
-        vessels_per_case=np.full(n_points * n_samples, len(base_scenario.vessels)),
+        vessels_per_case=np.zeros(0, dtype=np.int64),
     )
+    sweep.vessels_per_case = _vessel_counts(sweep, len(base_scenario.vessels))
     sweep.column_types = {
         p.name: _column_type(list(p.values)) if p.kind != "random" else "float64" for p in params
     }
@@ -1186,66 +1326,138 @@ def _uniforms(seed: int, n: int, d: int, sampling: str) -> np.ndarray:
     """(n, d) uniforms in [0, 1): per sample from its own seed, or a Latin hypercube."""
     if d == 0:
         return np.zeros((n, 0))
-    if sampling == "independent":
-        return np.stack([np.random.default_rng(sample_seed(seed, s)).random(d) for s in range(n)])
+    if sampling == "independent":  # default_rng(sample_seed(seed, s)).random(d), vectorised
+        out = np.empty((n, d), order="F")  # column-major: each parameter's draws contiguous
+        for start in range(0, n, _BLOCK):
+            block = np.arange(start, min(start + _BLOCK, n))
+            out[start : start + block.size] = _pcg64_uniforms(sample_seeds(seed, block), d).T
+        return out
     rng = np.random.default_rng([int(seed), _LHS_TAG, int(n)])
-    u = np.empty((n, d))
+    u = np.empty((n, d), order="F")
     for j in range(d):
         u[:, j] = (rng.permutation(n) + rng.random(n)) / n
     return u
 
 
+CHECK_ALL_CASES = 256
+"""Sweeps of up to this many cases have every case resolved by :func:`load_sweep`."""
+_CHECK_SPREAD = 64  # cases spread evenly over a larger sweep, besides its chosen ones
+_CHECK_VALUES = 64  # values per list/grid parameter resolved (evenly spread, both ends)
+
+
+def _spread(n: int, k: int) -> list[int]:
+    """At most ``k`` indices spread evenly over range(n), first and last included."""
+    if n <= k:
+        return list(range(n))
+    return sorted({int(i) for i in np.linspace(0, n - 1, k).round()})
+
+
+def _cases_to_check(sweep: Sweep) -> list[int]:
+    """The cases :func:`load_sweep` resolves: all of a small sweep, else a bounded set.
+
+    For a larger sweep: every value of each list or grid parameter (up to
+    _CHECK_VALUES of them, spread evenly, both ends included), at sample 0 with
+    the other parameters at their first value; for each random parameter the
+    samples that drew its smallest and its largest value (at grid point 0); and
+    _CHECK_SPREAD cases spread evenly over the whole sweep. The rest are
+    resolved as their chunk runs (:func:`run_chunk`).
+    """
+    n = sweep.n_cases
+    if n <= CHECK_ALL_CASES:
+        return list(range(n))
+    cases: set[int] = set()
+    lengths = [len(p.values) for p in sweep.grid_parameters]
+    stride = sweep.samples * math.prod(lengths)
+    for size in lengths:
+        stride //= size  # cases between consecutive values of this parameter
+        cases.update(i * stride for i in _spread(size, _CHECK_VALUES))
+    if sweep.random_values.size:
+        cases.update(int(i) for i in np.argmin(sweep.random_values, axis=0))
+        cases.update(int(i) for i in np.argmax(sweep.random_values, axis=0))
+    cases.update(_spread(n, _CHECK_SPREAD))
+    return sorted(cases)
+
+
+def _case_problem(
+    sweep_params: Sequence[Parameter], exc: Exception, values: Mapping, point: int, sample: int
+) -> list[tuple[str, str]]:
+    """The loader's problems with one case, each under the parameter that caused it."""
+    if isinstance(exc, _PathError):
+        return [("parameters", f"case (grid point {point}, sample {sample}): {exc}")]
+    by_leaf = {leaf: p for p in sweep_params for leaf in p.leaves}
+    out, shown_owners = [], set()
+    for f, msg in exc.problems:
+        trail = tuple(f.split("."))
+        owner = next(
+            (
+                p
+                for leaf, p in by_leaf.items()
+                if trail[: len(leaf)] == leaf or leaf[: len(trail)] == trail
+            ),
+            None,
+        )
+        where = owner.field if owner else "parameters"
+        if where in shown_owners:
+            continue  # one line per parameter and case (not one per axis)
+        shown_owners.add(where)
+        shown = (
+            f"{owner.name} = {_q(values[owner.name])}"
+            if owner
+            else ", ".join(f"{k} = {_q(v)}" for k, v in values.items())
+        )
+        out.append((where, f"{shown} (grid point {point}, sample {sample}) gives {f}: {msg}"))
+    return out
+
+
 def _check_cases(sweep: Sweep, max_problems: int = 5) -> None:
+    """Resolve the cases of :func:`_cases_to_check`; sets ``sweep.checked_cases``."""
     problems: list[tuple[str, str]] = []
     bad = 0
     assignments = sweep._assignments()
-    by_leaf = {leaf: p for p in sweep.parameters for leaf in p.leaves}
-    for case in range(sweep.n_cases):
+    cases = _cases_to_check(sweep)
+    for case in cases:
         values = sweep.design_values(case)
         try:
             data = _case_data(sweep.base, assignments, values)
             scenario = resolve_data(data, sweep.scenario_source)
-        except _PathError as exc:
-            bad += 1
-            if len(problems) < max_problems:
-                problems.append(("parameters", f"case {case}: {exc}"))
-            continue
-        except ScenarioFileError as exc:
+        except (_PathError, ScenarioFileError) as exc:
             bad += 1
             if len(problems) < max_problems:
                 point, sample = divmod(case, sweep.samples)
-                shown_owners = set()
-                for f, msg in exc.problems:
-                    trail = tuple(f.split("."))
-                    owner = next(
-                        (
-                            p
-                            for leaf, p in by_leaf.items()
-                            if trail[: len(leaf)] == leaf or leaf[: len(trail)] == trail
-                        ),
-                        None,
-                    )
-                    where = owner.field if owner else "parameters"
-                    if where in shown_owners:
-                        continue  # one line per parameter and case (not one per axis)
-                    shown_owners.add(where)
-                    shown = (
-                        f"{owner.name} = {values[owner.name]!r}"
-                        if owner
-                        else ", ".join(f"{k} = {v!r}" for k, v in values.items())
-                    )
-                    problems.append(
-                        (where, f"{shown} (grid point {point}, sample {sample}) gives {f}: {msg}")
-                    )
+                problems.extend(_case_problem(sweep.parameters, exc, values, point, sample))
             continue
         names = tuple(s.name for s in scenario.schemes)
         if names != sweep.scheme_names:  # pragma: no cover (schemes cannot be varied)
             problems.append(("parameters", f"case {case} changes the schemes to {names}"))
-        sweep.vessels_per_case[case] = len(scenario.vessels)
+        if len(scenario.vessels) != sweep.vessels_per_case[case]:  # pragma: no cover
+            problems.append(("parameters", f"case {case}: unexpected number of vessels"))
+    sweep.checked_cases = len(cases)
     if problems:
         if bad > max_problems:
-            problems.append(("parameters", f"... {bad} of {sweep.n_cases} cases are bad in all"))
+            problems.append(
+                ("parameters", f"... {bad} of the {len(cases)} cases checked are bad in all")
+            )
         raise SweepFileError(sweep.source, problems)
+
+
+def _vessel_counts(sweep: Sweep, base_count: int) -> np.ndarray:
+    """Vessels per case, without resolving the cases.
+
+    Only a list or grid parameter whose path is ``vessels`` itself can change the
+    count (a random one draws numbers, which the loader rejects there), so the
+    count is the base scenario's except where such a parameter gives a list.
+    """
+    counts = np.full(sweep.n_cases, base_count, dtype=np.int64)
+    grid = sweep.grid_parameters
+    lengths = [len(p.values) for p in grid]
+    for j, p in enumerate(grid):
+        if ("vessels",) not in p.leaves or p.operation != "set":
+            continue
+        per_value = np.array([len(v) if isinstance(v, list) else base_count for v in p.values])
+        stride = math.prod(lengths[j + 1 :])
+        point = np.arange(sweep.n_cases) // sweep.samples
+        counts = per_value[(point // stride) % lengths[j]]
+    return counts
 
 
 def _canonical(obj: Any) -> str:
@@ -1269,7 +1481,9 @@ def _fingerprint(sweep: Sweep) -> str:
             }
         ).encode()
     )
-    h.update(np.ascontiguousarray(sweep.random_values, dtype="<f8").tobytes())
+    values = sweep.random_values
+    for start in range(0, values.shape[0], _BLOCK):  # the row-major bytes, a block at a time
+        h.update(np.ascontiguousarray(values[start : start + _BLOCK], dtype="<f8").tobytes())
     return h.hexdigest()
 
 
@@ -1308,6 +1522,17 @@ class ChunkTask:
     columns: tuple[tuple[str, str], ...]
     threads: int | None
     fingerprint: str
+
+
+def _bad_case(task: ChunkTask, case, point, sample, values, exc) -> SweepCaseError:
+    """The error :func:`run_chunk` raises for a case the scenario loader rejects."""
+    owners = [
+        Parameter(name=n, path=".".join(leaves[0]), leaves=leaves, kind="", operation=op, field=n)
+        for n, leaves, op in task.assignments
+    ]
+    problems = _case_problem(owners, exc, values, point, sample)
+    problems = [(f, f"case {case} (chunk {task.index}): {m}") for f, m in problems]
+    return SweepCaseError(task.source, problems)
 
 
 def _arrow_type(kind: str):
@@ -1357,7 +1582,10 @@ def run_chunk(task: ChunkTask):
     by_case = {}
     for case, point, sample, seed, values in task.cases:
         vals = dict(zip(names, values, strict=True))
-        scenario = resolve_data(_case_data(task.base, task.assignments, vals), task.source)
+        try:  # load_sweep resolved only some cases: this one may be bad
+            scenario = resolve_data(_case_data(task.base, task.assignments, vals), task.source)
+        except (ScenarioFileError, _PathError) as exc:
+            raise _bad_case(task, case, point, sample, vals, exc) from None
         by_case[case] = (point, sample, seed, vals, scenario)
 
     # group the runs by simulation options (a sweep may vary dt or t_end)
