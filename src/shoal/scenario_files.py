@@ -108,6 +108,7 @@ from .simulation import (
     DivergenceCriteria,
     SimulationOptions,
     _record_ratio_problem,
+    count_text,
     run_cost,
     step_count,
 )
@@ -869,7 +870,7 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
         cost = run_cost(n_steps, every, len(spec.vessels), len(spec.schemes))
         problems.add(
             "simulation.dt",
-            f"t_end / dt = {n_steps:,} steps (t_end = {t_end:g} s from {t_field}, dt = "
+            f"t_end / dt = {count_text(n_steps)} steps (t_end = {t_end:g} s from {t_field}, dt = "
             f"{sim.dt:g} s); expected at most {MAX_STEPS:,}: that is {cost}; a larger dt or "
             "a shorter t_end",
         )

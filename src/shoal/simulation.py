@@ -66,6 +66,7 @@ __all__ = [
     "MAX_STEPS",
     "step_count",
     "run_cost",
+    "count_text",
 ]
 
 CHANNELS: dict[str, tuple[int, str, str]] = {
@@ -126,26 +127,43 @@ def step_count(t_end: float, dt: float) -> int:
     return round(Fraction(t_end) / Fraction(dt))
 
 
-def _duration(seconds: float) -> str:
+def count_text(n: int | Fraction) -> str:
+    """An exact count or amount in words: ``1,234,567``, or ``6.18e+325`` past 1e15.
+
+    Works for integers and fractions too large for a float (dt = 5e-324).
+    """
+    if n < 10**15:
+        return f"{int(n):,}" if n == int(n) else f"{float(n):.3g}"
+    digits = str(int(n))
+    return f"{digits[0]}.{digits[1:3]}e+{len(digits) - 1}"
+
+
+def _duration(seconds: Fraction) -> str:
     for unit, size in (("years", 365.25 * 86400), ("days", 86400), ("h", 3600), ("min", 60)):
         if seconds >= size:
-            return f"{seconds / size:.3g} {unit}"
-    return f"{seconds:.2g} s"
+            value = seconds / Fraction(size)
+            return f"{float(value):.3g} {unit}" if value < 10**15 else f"{count_text(value)} {unit}"
+    return f"{float(seconds):.2g} s"
 
 
-def _size(n_bytes: float) -> str:
+def _size(n_bytes: int) -> str:
     for unit, size in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20)):
         if n_bytes >= size:
-            return f"{n_bytes / size:.3g} {unit}"
-    return f"{n_bytes:.0f} bytes"
+            value = Fraction(n_bytes, size)
+            return f"{float(value):.3g} {unit}" if value < 10**15 else f"{count_text(value)} {unit}"
+    return f"{n_bytes} bytes"
 
 
 def run_cost(n_steps: int, record_every: int, n_vessels: int = 1, n_runs: int = 1) -> str:
-    """Words estimating a batch's engine time (one core) and its records' memory."""
-    cost = f"about {_duration(float(n_steps) * n_vessels * n_runs * _STEP_SECONDS)} of engine time"
+    """Words estimating a batch's engine time (one core) and its records' memory.
+
+    Exact integer arithmetic: ``n_steps`` may be far beyond a float (dt = 5e-324).
+    """
+    work = n_steps * n_vessels * n_runs
+    cost = f"about {_duration(work * Fraction(_STEP_SECONDS))} of engine time"
     if record_every:
         size = (n_steps // record_every + 1) * n_vessels * n_runs * RECORD_BYTES
-        cost += f" and {_size(float(size))} of records"
+        cost += f" and {_size(size)} of records"
     what = f"{n_runs} run{'s' * (n_runs != 1)} of {n_vessels} vessel{'s' * (n_vessels != 1)}"
     return f"{cost} for {what}"
 
@@ -229,9 +247,9 @@ class SimulationOptions:
             )
         if n > MAX_STEPS:
             raise ValueError(
-                f"t_end / dt = {n:,} steps (t_end = {self.t_end:g} s, dt = {self.dt:g} s); "
-                f"expected at most {MAX_STEPS:,}: {run_cost(n, self.record_every)}; "
-                "a larger dt or a shorter t_end"
+                f"t_end / dt = {count_text(n)} steps (t_end = {self.t_end:g} s, dt = "
+                f"{self.dt:g} s); expected at most {MAX_STEPS:,}: "
+                f"{run_cost(n, self.record_every)}; a larger dt or a shorter t_end"
             )
         if self.threads is not None and self.threads < 1:
             raise ValueError(f"threads must be >= 1, got {self.threads}")
