@@ -734,7 +734,8 @@ class _Problems:
         self.items: list[tuple[str, str]] = []
 
     def add(self, field: str, message: str) -> None:
-        self.items.append((field, message))
+        if (field, message) not in self.items:  # e.g. one fleet value, found per vessel
+            self.items.append((field, message))
 
 
 def _params(ref, field: str, problems: _Problems) -> VesselParameters | None:

@@ -260,7 +260,7 @@ class SimulationOptions:
 
     @property
     def record_every(self) -> int:
-        return int(round(self.record_interval / self.dt)) if self.record_interval > 0 else 0
+        return step_count(self.record_interval, self.dt) if self.record_interval > 0 else 0
 
     @property
     def n_records(self) -> int:
