@@ -469,3 +469,18 @@ def test_sweep_hostile_number_loads_or_names_its_field(field, value):
         assert named, (field, value, exc.problems)
         return
     assert sw.n_runs >= 1 and np.isfinite(sw.random_values).all()
+
+
+def test_draws_that_would_not_fit_in_memory_are_named(tmp_path):
+    text = (
+        MILLION.replace("samples = 1000000", "samples = 50000000").replace(
+            "values = [5, 10, 20]", "values = [5]"
+        )
+        + '[[parameters]]\npath = "hgo.gain"\ndistribution = "uniform"\nlow = 1\nhigh = 2\n'
+    )
+    text = text.replace(
+        'path = "hgo.gain"\ndistribution = "normal"', 'path = "sc.p"\ndistribution = "normal"'
+    )
+    with pytest.raises(SweepFileError) as info:
+        load_sweep(_write(tmp_path, "huge.toml", text))
+    assert info.value.fields == ["samples"] and "GiB for the draws" in str(info.value)

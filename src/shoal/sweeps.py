@@ -39,9 +39,12 @@ parameter set its coefficients, a number given for three axes a list of three;
 a vessel's missing key starts from the fleet's value, and a vessel's missing
 ``plant``, ``parameters`` or ``disturbance`` from what the base scenario
 resolves to for that vessel. ``[set]`` tables merge: each value in them is set
-at its own dotted path. Every case is resolved through the scenario-file loader
-(:mod:`shoal.scenario_files`) before anything runs, so a sweep can vary anything
-a scenario file can say, and nothing the loader would reject gets simulated.
+at its own dotted path. Cases are resolved through the scenario-file loader
+(:mod:`shoal.scenario_files`), so a sweep can vary anything a scenario file can
+say, and nothing the loader would reject gets simulated: all cases of a small
+sweep, and a bounded representative set of a larger one, before anything runs
+(:func:`load_sweep`); every other case as its chunk runs (:func:`run_chunk`
+raises :class:`SweepCaseError` naming it).
 
 The sweep is the product of the list and grid parameters (the grid points,
 first parameter slowest) with ``samples`` draws of the random parameters and
@@ -142,6 +145,8 @@ DEFAULT_CHUNK_SIZE = 128
 """Runs per chunk unless the sweep file or the command says otherwise."""
 MAX_RUNS = 50_000_000
 """Most runs a sweep may ask for."""
+MAX_DRAW_BYTES = 2**30
+"""Most memory the Monte-Carlo draws of a sweep may take (all samples are drawn at load)."""
 MANIFEST = "_sweep.json"
 FORMAT = "shoal-sweep/1"
 IDENTITY_COLUMNS = (
@@ -1093,8 +1098,10 @@ def load_sweep(
         text: its text, if not read from ``path``.
         samples, chunk_size: replace the file's values.
         overrides: more ``set`` entries (dotted scenario path -> value), applied last.
-        check_cases: resolve every case through the scenario loader now, so that a
-            value the loader rejects is reported before anything runs.
+        check_cases: resolve cases through the scenario loader now (all of a sweep
+            of up to CHECK_ALL_CASES, else a bounded representative set; see
+            ``_cases_to_check``), so that a value the loader rejects is reported
+            before anything runs. ``Sweep.checked_cases`` says how many.
 
     Raises:
         SweepFileError: naming the file, each bad field and what is expected.
@@ -1286,6 +1293,16 @@ def load_sweep(
     n_runs = n_points * n_samples * len(scheme_names)
     if n_runs > MAX_RUNS:
         problems.append(("parameters", f"{n_runs:,} runs; expected at most {MAX_RUNS:,}"))
+    draw_bytes = n_samples * len(randoms) * 8  # float64 draws, all held from load on
+    if draw_bytes > MAX_DRAW_BYTES:
+        problems.append(
+            (
+                "samples",
+                f"{n_samples:,} samples x {len(randoms)} random parameters need "
+                f"{draw_bytes / 2**30:.1f} GiB for the draws; expected at most "
+                f"{MAX_DRAW_BYTES / 2**30:.0f} GiB (fewer samples or random parameters)",
+            )
+        )
     if problems:
         raise SweepFileError(source, problems)
 
