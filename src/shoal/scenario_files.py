@@ -946,7 +946,11 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
         try:
             return nominal.scaled(factor)
         except ValueError as exc:  # e.g. 1e-300 x Table 1: no longer an invertible M
-            problems.add(field, f"{factor:g} x the parameters is not a vessel: {exc}")
+            problems.add(
+                field,
+                f"{factor:g} x the parameters is not a vessel ({exc}); expected a factor "
+                "near 1, such as the paper's 1.05",
+            )
             return None
 
     for i, v in enumerate(spec.vessels):
