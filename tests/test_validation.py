@@ -484,3 +484,25 @@ def test_draws_that_would_not_fit_in_memory_are_named(tmp_path):
     with pytest.raises(SweepFileError) as info:
         load_sweep(_write(tmp_path, "huge.toml", text))
     assert info.value.fields == ["samples"] and "GiB for the draws" in str(info.value)
+
+
+def test_cli_stops_at_a_late_bad_case_with_exit_2(tmp_path, monkeypatch):
+    monkeypatch.setenv("HOME", str(tmp_path))
+    monkeypatch.chdir(tmp_path)
+    values = [10.0] * 300
+    head = (
+        'name = "late"\nscenario = "paper"\nschemes = ["SC-ESO"]\nchunk_size = 1\n'
+        '[set]\n"simulation.t_end" = 0.5\n[[parameters]]\npath = "controller.kp"\n'
+    )
+    path = _write(tmp_path, "late.toml", head + f"values = {values}\n")
+    checked = set(_cases_to_check(load_sweep(path, check_cases=False)))
+    bad = next(i for i in range(300) if i not in checked)
+    values[bad] = -1.0
+    _write(tmp_path, "late.toml", head + f"values = {values}\n")
+    res = CliRunner().invoke(app, ["sweep", str(path), "--no-progress"], catch_exceptions=False)
+    out = " ".join(res.output.split())
+    assert res.exit_code == 2, res.output
+    assert "bad sweep case" in out and f"grid point {bad}, sample 0" in out
+    assert "Traceback" not in out
+    done = sorted(p.name for p in (tmp_path / "shoal-results" / "sweeps" / "late").glob("chunk-*"))
+    assert done == [f"chunk-{i:06d}.parquet" for i in range(bad)]  # the chunks before it kept
