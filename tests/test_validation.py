@@ -443,6 +443,12 @@ SWEEP_FIELDS = {
     "chunk_size": "chunk_size = {v}\n",
     "parameters.1.grid.start": '[[parameters]]\npath = "controller.kp"\n'
     "grid = {{ start = {v}, stop = 10, num = 3 }}\n",
+    "parameters.1.grid.stop": '[[parameters]]\npath = "controller.kp"\n'
+    "grid = {{ start = 5, stop = {v}, num = 3, scale = 'log' }}\n",
+    "parameters.1.high": 'samples = 3\n[[parameters]]\npath = "controller.kp"\n'
+    'distribution = "uniform"\nlow = 1\nhigh = {v}\n',
+    "parameters.1.mean": 'samples = 3\n[[parameters]]\npath = "controller.kp"\n'
+    'distribution = "normal"\nmean = {v}\nstd = 1\nlow = 1\n',
     "parameters.1.grid.num": '[[parameters]]\npath = "controller.kp"\n'
     "grid = {{ start = 5, stop = 10, num = {v} }}\n",
     "parameters.1.low": 'samples = 3\n[[parameters]]\npath = "controller.kp"\n'
@@ -456,7 +462,7 @@ TOML_HOSTILE = ["nan", "inf", "-inf", "-0.0", "0", "1e308", "-1e308", "5e-324", 
                 "9223372036854775807", "-9223372036854775808", "1e15", "[]", '"x"']  # fmt: skip
 
 
-@settings(max_examples=60)
+@settings(max_examples=100)
 @given(st.sampled_from(sorted(SWEEP_FIELDS)), st.sampled_from(TOML_HOSTILE))
 def test_sweep_hostile_number_loads_or_names_its_field(field, value):
     text = 'name = "h"\nscenario = "paper"\nschemes = ["SC-ESO"]\n' + SWEEP_FIELDS[field].format(
