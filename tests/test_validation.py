@@ -477,11 +477,12 @@ def test_sweep_hostile_number_loads_or_names_its_field(field, value):
     assert sw.n_runs >= 1 and np.isfinite(sw.random_values).all()
 
 
-def test_draws_that_would_not_fit_in_memory_are_named(tmp_path):
+def test_latin_hypercube_too_large_to_hold_is_named(tmp_path):
+    # independent samples are drawn on demand; a Latin hypercube is one design, held whole
     text = (
-        MILLION.replace("samples = 1000000", "samples = 50000000").replace(
-            "values = [5, 10, 20]", "values = [5]"
-        )
+        MILLION.replace(
+            "samples = 1000000", 'samples = 50000000\nsampling = "latin-hypercube"'
+        ).replace("values = [5, 10, 20]", "values = [5]")
         + '[[parameters]]\npath = "hgo.gain"\ndistribution = "uniform"\nlow = 1\nhigh = 2\n'
     )
     text = text.replace(
@@ -512,3 +513,13 @@ def test_cli_stops_at_a_late_bad_case_with_exit_2(tmp_path, monkeypatch):
     assert "Traceback" not in out
     done = sorted(p.name for p in (tmp_path / "shoal-results" / "sweeps" / "late").glob("chunk-*"))
     assert done == [f"chunk-{i:06d}.parquet" for i in range(bad)]  # the chunks before it kept
+
+
+def test_on_demand_draws_are_the_held_ones():
+    sw = load_sweep(Path(__file__).parents[1] / "sweeps" / "paper-monte-carlo.toml", samples=50)
+    randoms = sw.random_parameters
+    u = _reference_uniforms(sw.seed, range(50), len(randoms))
+    ref = np.column_stack([p.from_uniform(u[:, j]) for j, p in enumerate(randoms)])
+    assert np.array_equal(sw.sample_draws([7, 3, 49]), ref[[7, 3, 49]])
+    assert np.array_equal(sw.random_values, ref)
+    assert set(sw.draw_extremes) == {*np.argmin(ref, axis=0), *np.argmax(ref, axis=0)}

@@ -855,10 +855,11 @@ class Sweep:
     samples: int
     chunk_size: int
     grid_values: tuple[tuple, ...]  # per grid point, the values of the grid parameters
-    random_values: np.ndarray  # (samples, n_random)
+    design_draws: np.ndarray | None  # (samples, n_random) if held (Latin hypercube), else None
     vessels_per_case: np.ndarray  # (n_cases,)
     column_types: dict[str, str] = field(default_factory=dict)
     fingerprint: str = ""
+    draw_extremes: tuple[int, ...] = ()  # samples drawing each random parameter's min and max
     checked_cases: int = 0  # cases resolved by load_sweep (the others: as their chunk runs)
 
     @property
@@ -907,11 +908,39 @@ class Sweep:
         cases = np.arange(runs.start, runs.stop) // self.n_schemes
         return int(self.vessels_per_case[cases].sum())
 
-    def design_values(self, case: int) -> dict[str, Any]:
-        """The value of every parameter in case ``case`` (by column name)."""
+    @property
+    def random_values(self) -> np.ndarray:
+        """(samples, n_random): every sample's draws (held in memory once asked for)."""
+        if self.design_draws is None:
+            self.design_draws = self.sample_draws(np.arange(self.samples))
+        return self.design_draws
+
+    def sample_draws(self, samples: Sequence[int] | np.ndarray) -> np.ndarray:
+        """(len(samples), n_random): the draws of these samples, made on demand.
+
+        Independent sampling draws each sample from its own seed, so a million
+        samples need not be held: ``default_rng(sample_seed(seed, s)).random(n_random)``
+        (vectorised), mapped through each distribution's inverse CDF.
+        """
+        samples = np.asarray(samples, dtype=np.int64).reshape(-1)
+        randoms = self.random_parameters
+        if self.design_draws is not None:
+            return self.design_draws[samples]
+        out = np.empty((samples.size, len(randoms)), order="F")
+        if randoms:
+            u = _pcg64_uniforms(sample_seeds(self.seed, samples), len(randoms))
+            for j, p in enumerate(randoms):
+                out[:, j] = p.from_uniform(u[j])
+        return out
+
+    def design_values(self, case: int, draws: np.ndarray | None = None) -> dict[str, Any]:
+        """The value of every parameter in case ``case`` (by column name).
+
+        ``draws``: the case's sample's row of :meth:`sample_draws`, if already made.
+        """
         point, sample = divmod(case, self.samples)
         grid = iter(self.grid_values[point])
-        rand = iter(self.random_values[sample]) if self.random_values.size else iter(())
+        rand = iter(self.sample_draws([sample])[0] if draws is None else draws)
         out = {}
         for p in self.parameters:
             out[p.name] = next(grid) if p.kind != "random" else float(next(rand))
@@ -932,9 +961,10 @@ class Sweep:
         runs = self.chunk_runs(index)
         first, last = runs.start // self.n_schemes, (runs.stop - 1) // self.n_schemes
         cases = []
+        draws = self.sample_draws(np.arange(first, last + 1) % self.samples)  # in one go
         for c in range(first, last + 1):
             point, sample = divmod(c, self.samples)
-            values = self.design_values(c)
+            values = self.design_values(c, draws[c - first])
             cases.append((c, point, sample, sample_seed(self.seed, sample), tuple(values.values())))
         return ChunkTask(
             index=index,
@@ -1293,8 +1323,8 @@ def load_sweep(
     n_runs = n_points * n_samples * len(scheme_names)
     if n_runs > MAX_RUNS:
         problems.append(("parameters", f"{n_runs:,} runs; expected at most {MAX_RUNS:,}"))
-    draw_bytes = n_samples * len(randoms) * 8  # float64 draws, all held from load on
-    if draw_bytes > MAX_DRAW_BYTES:
+    draw_bytes = n_samples * len(randoms) * 8  # a Latin hypercube's draws are all held
+    if spec.sampling == "latin-hypercube" and draw_bytes > MAX_DRAW_BYTES:
         problems.append(
             (
                 "samples",
@@ -1309,10 +1339,11 @@ def load_sweep(
     # --- design
     grid_params = [p for p in params if p.kind != "random"]
     grid_values = tuple(itertools.product(*(p.values for p in grid_params)))
-    u = _uniforms(spec.seed, n_samples, len(randoms), spec.sampling)
-    random_values = u  # mapped in place, column by column (u is column-major)
-    for j, p in enumerate(randoms):
-        random_values[:, j] = p.from_uniform(u[:, j])
+    draws = None  # independent samples are drawn on demand (Sweep.sample_draws)
+    if spec.sampling == "latin-hypercube" and randoms:  # a joint design: held whole
+        draws = _uniforms(spec.seed, n_samples, len(randoms), spec.sampling)
+        for j, p in enumerate(randoms):
+            draws[:, j] = p.from_uniform(draws[:, j])  # in place (column-major)
     sweep = Sweep(
         spec=spec,
         source=source,
@@ -1324,7 +1355,7 @@ def load_sweep(
         samples=n_samples,
         chunk_size=size,
         grid_values=grid_values,
-        random_values=random_values,
+        design_draws=draws,
         vessels_per_case=np.zeros(0, dtype=np.int64),
     )
     sweep.vessels_per_case = _vessel_counts(sweep, len(base_scenario.vessels))
@@ -1332,10 +1363,11 @@ def load_sweep(
         p.name: _column_type(list(p.values)) if p.kind != "random" else "float64" for p in params
     }
 
-    # --- every case through the scenario loader
+    # --- the fingerprint (one pass over the draws, finding their extremes), then cases
+    # through the scenario loader
+    sweep.fingerprint = _fingerprint(sweep)
     if check_cases:
         _check_cases(sweep)
-    sweep.fingerprint = _fingerprint(sweep)
     return sweep
 
 
@@ -1388,9 +1420,7 @@ def _cases_to_check(sweep: Sweep) -> list[int]:
     for size in lengths:
         stride //= size  # cases between consecutive values of this parameter
         cases.update(i * stride for i in _spread(size, _CHECK_VALUES))
-    if sweep.random_values.size:
-        cases.update(int(i) for i in np.argmin(sweep.random_values, axis=0))
-        cases.update(int(i) for i in np.argmax(sweep.random_values, axis=0))
+    cases.update(sweep.draw_extremes)
     cases.update(_spread(n, _CHECK_SPREAD))
     return sorted(cases)
 
@@ -1498,9 +1528,24 @@ def _fingerprint(sweep: Sweep) -> str:
             }
         ).encode()
     )
-    values = sweep.random_values
-    for start in range(0, values.shape[0], _BLOCK):  # the row-major bytes, a block at a time
-        h.update(np.ascontiguousarray(values[start : start + _BLOCK], dtype="<f8").tobytes())
+    # the draws' row-major bytes, a block of samples at a time (never all held); the same
+    # pass finds the samples with each random parameter's smallest and largest draw
+    low = high = None
+    for start in range(0, sweep.samples, _BLOCK):
+        block = sweep.sample_draws(np.arange(start, min(start + _BLOCK, sweep.samples)))
+        h.update(np.ascontiguousarray(block, dtype="<f8").tobytes())
+        if block.shape[1]:
+            i_lo, i_hi = np.argmin(block, axis=0), np.argmax(block, axis=0)
+            cols = np.arange(block.shape[1])
+            b_lo, b_hi = block[i_lo, cols], block[i_hi, cols]
+            if low is None:
+                low, high = (b_lo, i_lo + start), (b_hi, i_hi + start)
+            else:  # strictly better only: the first sample wins ties, as np.argmin does
+                lo, hi = b_lo < low[0], b_hi > high[0]
+                low = (np.where(lo, b_lo, low[0]), np.where(lo, i_lo + start, low[1]))
+                high = (np.where(hi, b_hi, high[0]), np.where(hi, i_hi + start, high[1]))
+    if low is not None:
+        sweep.draw_extremes = tuple(sorted({int(i) for i in (*low[1], *high[1])}))
     return h.hexdigest()
 
 
