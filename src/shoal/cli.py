@@ -37,15 +37,22 @@ console = Console(width=None if Console().is_terminal else 200)
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 
+def _echo(text: str) -> str:
+    """User text quoted for a message, capped at 80 characters."""
+    from .scenario_files import clip_text
+
+    return clip_text(repr(text))
+
+
 def _floats(text: str, n: int, name: str) -> tuple[float, ...]:
     try:
         values = tuple(float(v) for v in text.split(","))
     except ValueError:
         raise typer.BadParameter(
-            f"{name} must be {n} comma-separated numbers, got {text!r}"
+            f"{name} must be {n} comma-separated numbers, got {_echo(text)}"
         ) from None
     if len(values) != n:
-        raise typer.BadParameter(f"{name} must be {n} comma-separated numbers, got {text!r}")
+        raise typer.BadParameter(f"{name} must be {n} comma-separated numbers, got {_echo(text)}")
     return values
 
 
@@ -358,7 +365,7 @@ def show(
     from .scenarios import describe_scenario
 
     if format not in ("toml", "json"):
-        raise _bad_input(f"--format must be toml or json, got {format!r}")
+        raise _bad_input(f"--format must be toml or json, got {_echo(format)}")
     spec, scenario, path = _load_spec(file)
     if format == "toml":
         typer.echo(f"# {path}, every default filled in (shoal show)\n" + dump_spec(spec))

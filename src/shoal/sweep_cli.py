@@ -31,7 +31,9 @@ def _parse_set(items: list[str] | None) -> dict:
         key, sep, text = item.partition("=")
         key = key.strip()
         if not sep or not key:
-            raise typer.BadParameter(f"--set expects PATH=VALUE, got {item!r}")
+            from .scenario_files import clip_text
+
+            raise typer.BadParameter(f"--set expects PATH=VALUE, got {clip_text(repr(item))}")
         try:
             value = tomllib.loads(f"v = {text.strip()}")["v"]
         except tomllib.TOMLDecodeError:
