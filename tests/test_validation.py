@@ -523,3 +523,14 @@ def test_on_demand_draws_are_the_held_ones():
     assert np.array_equal(sw.sample_draws([7, 3, 49]), ref[[7, 3, 49]])
     assert np.array_equal(sw.random_values, ref)
     assert set(sw.draw_extremes) == {*np.argmin(ref, axis=0), *np.argmax(ref, axis=0)}
+
+
+def test_cli_echoes_are_capped(tmp_path, monkeypatch):
+    monkeypatch.setenv("HOME", str(tmp_path))
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(app, ["run", "paper", "--tau-max", "5" * 1000])
+    assert res.exit_code == 2 and "(1,002 characters)" in " ".join(res.output.split())
+    assert len(res.output) < 2000
+    res = CliRunner().invoke(app, ["run", "k" * 100_000])
+    assert res.exit_code == 2 and "(100,000 characters)" in " ".join(res.output.split())
+    assert len(res.output) < 2000
