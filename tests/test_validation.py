@@ -534,3 +534,19 @@ def test_cli_echoes_are_capped(tmp_path, monkeypatch):
     res = CliRunner().invoke(app, ["run", "k" * 100_000])
     assert res.exit_code == 2 and "(100,000 characters)" in " ".join(res.output.split())
     assert len(res.output) < 2000
+
+
+def test_vessel_counts_follow_a_list_of_fleets(tmp_path):
+    two = (
+        "[{ eta0 = [-10, 46, 0], offset = [0, 0, 0] }, "
+        "{ eta0 = [-15, 40, 0], offset = [0, -5, 0] }]"
+    )
+    three = two[:-1] + ", { eta0 = [-20, 60, 0], offset = [0, 5, 0] }]"
+    text = (
+        'name = "fleets"\nscenario = "paper"\nschemes = ["SC-ESO", "ESO"]\nchunk_size = 3\n'
+        f'[[parameters]]\npath = "vessels"\nvalues = [{two}, {three}, {two}]\n'
+    )
+    sw = load_sweep(_write(tmp_path, "fleets.toml", text))
+    assert list(sw.vessels_per_case) == [2, 3, 2]
+    assert [sw.chunk_rows(i) for i in range(sw.n_chunks)] == [2 + 2 + 3, 3 + 2 + 2]
+    assert [len(sw.scenario(c).vessels) for c in range(3)] == [2, 3, 2]

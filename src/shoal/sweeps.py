@@ -856,7 +856,7 @@ class Sweep:
     chunk_size: int
     grid_values: tuple[tuple, ...]  # per grid point, the values of the grid parameters
     design_draws: np.ndarray | None  # (samples, n_random) if held (Latin hypercube), else None
-    vessels_per_case: np.ndarray  # (n_cases,)
+    vessels_per_point: np.ndarray  # (n_points,): a case's vessels depend on its grid point only
     column_types: dict[str, str] = field(default_factory=dict)
     fingerprint: str = ""
     draw_extremes: tuple[int, ...] = ()  # samples drawing each random parameter's min and max
@@ -906,7 +906,12 @@ class Sweep:
         """Rows of chunk ``index`` (one per run and vessel)."""
         runs = self.chunk_runs(index)
         cases = np.arange(runs.start, runs.stop) // self.n_schemes
-        return int(self.vessels_per_case[cases].sum())
+        return int(self.vessels_per_point[cases // self.samples].sum())
+
+    @property
+    def vessels_per_case(self) -> np.ndarray:
+        """(n_cases,) vessels of each case (an array as long as the sweep)."""
+        return np.repeat(self.vessels_per_point, self.samples)
 
     @property
     def random_values(self) -> np.ndarray:
@@ -1356,9 +1361,9 @@ def load_sweep(
         chunk_size=size,
         grid_values=grid_values,
         design_draws=draws,
-        vessels_per_case=np.zeros(0, dtype=np.int64),
+        vessels_per_point=np.zeros(0, dtype=np.int64),
     )
-    sweep.vessels_per_case = _vessel_counts(sweep, len(base_scenario.vessels))
+    sweep.vessels_per_point = _vessel_counts(sweep, len(base_scenario.vessels))
     sweep.column_types = {
         p.name: _column_type(list(p.values)) if p.kind != "random" else "float64" for p in params
     }
@@ -1476,7 +1481,8 @@ def _check_cases(sweep: Sweep, max_problems: int = 5) -> None:
         names = tuple(s.name for s in scenario.schemes)
         if names != sweep.scheme_names:  # pragma: no cover (schemes cannot be varied)
             problems.append(("parameters", f"case {case} changes the schemes to {names}"))
-        if len(scenario.vessels) != sweep.vessels_per_case[case]:  # pragma: no cover
+        expected = sweep.vessels_per_point[case // sweep.samples]
+        if len(scenario.vessels) != expected:  # pragma: no cover (_vessel_counts knows)
             problems.append(("parameters", f"case {case}: unexpected number of vessels"))
     sweep.checked_cases = len(cases)
     if problems:
@@ -1488,13 +1494,13 @@ def _check_cases(sweep: Sweep, max_problems: int = 5) -> None:
 
 
 def _vessel_counts(sweep: Sweep, base_count: int) -> np.ndarray:
-    """Vessels per case, without resolving the cases.
+    """Vessels per grid point, without resolving the cases.
 
     Only a list or grid parameter whose path is ``vessels`` itself can change the
     count (a random one draws numbers, which the loader rejects there), so the
     count is the base scenario's except where such a parameter gives a list.
     """
-    counts = np.full(sweep.n_cases, base_count, dtype=np.int64)
+    counts = np.full(sweep.n_points, base_count, dtype=np.int64)
     grid = sweep.grid_parameters
     lengths = [len(p.values) for p in grid]
     for j, p in enumerate(grid):
@@ -1502,8 +1508,7 @@ def _vessel_counts(sweep: Sweep, base_count: int) -> np.ndarray:
             continue
         per_value = np.array([len(v) if isinstance(v, list) else base_count for v in p.values])
         stride = math.prod(lengths[j + 1 :])
-        point = np.arange(sweep.n_cases) // sweep.samples
-        counts = per_value[(point // stride) % lengths[j]]
+        counts = per_value[(np.arange(sweep.n_points) // stride) % lengths[j]]
     return counts
 
 
