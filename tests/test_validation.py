@@ -162,6 +162,8 @@ def test_clip_text():
     assert clip_text("x" * 81) == "x" * 80 + "... (81 characters)"
     long = ScenarioFileError("f" * 10**5, [("k" * 10**5, "m" * 10**5)])
     assert len(str(long)) < 3000
+    again = pickle.loads(pickle.dumps(long))
+    assert (again.source, again.problems, str(again)) == (long.source, long.problems, str(long))
 
 
 def test_python_api_rules():

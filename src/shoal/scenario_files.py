@@ -169,8 +169,8 @@ class ScenarioFileError(ValueError):
         self.problems = [(clip_text(f, 160), clip_text(m, 2000)) for f, m in problems]
         super().__init__(str(self))
 
-    def __reduce__(self):  # picklable (a Dask worker sends it back)
-        return (type(self), (self.source, self.problems))
+    def __reduce__(self):  # picklable (a Dask worker sends it back), as it is: not re-capped
+        return (_restore_error, (type(self), self.source, self.problems))
 
     def __str__(self) -> str:
         n = len(self.problems)
@@ -180,6 +180,13 @@ class ScenarioFileError(ValueError):
     @property
     def fields(self) -> list[str]:
         return [f for f, _ in self.problems]
+
+
+def _restore_error(cls, source: str, problems: list) -> ScenarioFileError:
+    err = cls.__new__(cls)
+    err.source, err.problems = source, list(problems)
+    ValueError.__init__(err, str(err))
+    return err
 
 
 # ---------------------------------------------------------------------------
