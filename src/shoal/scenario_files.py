@@ -56,6 +56,14 @@ default filled in)::
 
 Numbers may be written as TOML numbers or as strings with ``pi`` or ``deg``:
 ``"40 pi"``, ``"-pi/2"``, ``"1 deg"`` (degrees are converted to radians).
+
+Besides types, the loader checks: every number finite and at most
+:data:`MAX_MAGNITUDE` in size, the path's geometry within the bounds of
+:mod:`shoal.path`, t_end / dt counted exactly and at most
+:data:`shoal.simulation.MAX_STEPS`, the records within :data:`MAX_RECORD_BYTES`,
+every mass matrix positive definite and the nominal one symmetric
+(:func:`shoal.vessel.mass_matrix_problem`). A UTF-8 byte-order mark is dropped,
+and user text echoed in a message is capped (:func:`clip_text`).
 """
 
 from __future__ import annotations
