@@ -33,7 +33,9 @@ def _parse_set(items: list[str] | None) -> dict:
         key, sep, text = item.partition("=")
         key = key.strip()
         if not sep or not key:
-            raise typer.BadParameter(f"--set expects PATH=VALUE, got {item!r}")
+            from .scenario_files import clip_text
+
+            raise typer.BadParameter(f"--set expects PATH=VALUE, got {clip_text(repr(item))}")
         try:
             value = tomllib.loads(f"v = {text.strip()}")["v"]
         except tomllib.TOMLDecodeError:
@@ -114,6 +116,7 @@ def sweep(
         f"{sw.n_chunks:,} chunks of {sw.chunk_size}; results in {plain(folder)}",
         highlight=False,
     )
+    console.print(_checked_line(sw), highlight=False)
     if check:
         _print_plan(sw)
         return
@@ -130,6 +133,12 @@ def sweep(
         )
     except SweepResultsError as exc:
         console.print(f"[red]bad output folder:[/red] {plain(exc)}", highlight=False)
+        raise typer.Exit(2) from None
+    except SweepFileError as exc:  # a case load_sweep did not resolve, found as it ran
+        console.print(
+            f"[red]bad sweep case:[/red] {exc}\nthe chunks finished so far are kept in {folder}",
+            highlight=False,
+        )
         raise typer.Exit(2) from None
     except KeyboardInterrupt:
         from .sweeps import chunk_files
@@ -166,6 +175,17 @@ def sweep(
         + ", ".join(f"{plain(s)} {int(r['sum'])}/{int(r['count'])}" for s, r in counts.iterrows())
     )
     console.print(f"results in [bold]{plain(folder)}[/bold]; next: shoal summarize {plain(folder)}")
+
+
+def _checked_line(sw) -> str:
+    """How many cases load_sweep resolved, and when the others are."""
+    if sw.checked_cases >= sw.n_cases:
+        return f"checked: all {sw.n_cases:,} cases resolved through the scenario loader"
+    return (
+        f"checked: {sw.checked_cases:,} of {sw.n_cases:,} cases resolved through the scenario "
+        "loader (every list and grid value, each random parameter's smallest and largest "
+        "draw, and an even spread); the others are checked as their chunk runs"
+    )
 
 
 def _print_plan(sw) -> None:
