@@ -109,6 +109,17 @@ def reference(files, tmp_path_factory) -> pd.DataFrame:
     return load_results(out)
 
 
+def _indexed(folder: Path) -> set[int]:
+    """The chunks a results folder's index records."""
+    import sqlite3
+
+    con = sqlite3.connect(folder / "_sweep.sqlite")
+    try:
+        return {i for (i,) in con.execute("SELECT idx FROM chunks")}
+    finally:
+        con.close()
+
+
 def _same(a: pd.DataFrame, b: pd.DataFrame) -> None:
     pd.testing.assert_frame_equal(a, b, check_exact=True)
 
@@ -478,8 +489,8 @@ def test_killed_sweep_resumes_to_the_same_dataset(files, reference, tmp_path):
     proc.wait()
     proc.stdout.close()
     sw = load_sweep(files["mc"], chunk_size=1)
-    done = {int(p.stem.split("-")[1]) for p in chunk_files(out)}
-    assert 4 <= len(done) < sw.n_chunks
+    done = _indexed(out)  # a file renamed into place but not yet recorded is not done
+    assert 3 <= len(done) < sw.n_chunks
     # what a process killed while writing leaves (a temp file), and a torn chunk file
     # (which an atomic writer never leaves, but must not be taken for a finished one)
     missing = sorted(set(range(sw.n_chunks)) - done)
@@ -524,7 +535,7 @@ def test_folder_of_another_sweep_is_refused(files, tmp_path):
     other = tmp_path / "not-a-sweep"
     other.mkdir()
     (other / "notes.txt").write_text("mine")
-    with pytest.raises(SweepResultsError, match="not a sweep's results folder"):
+    with pytest.raises(SweepResultsError, match="was not written by shoal"):
         run_sweep(load_sweep(files["grid"]), other)
     assert (other / "notes.txt").read_text() == "mine"
     outcome = run_sweep(load_sweep(files["mc"]), out, overwrite=True)

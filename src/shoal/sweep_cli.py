@@ -86,6 +86,18 @@ def sweep(
         bool, typer.Option("--check", help="Validate and show the plan; simulate nothing.")
     ] = False,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+    worker_timeout: Annotated[
+        float,
+        typer.Option(
+            help="Seconds to wait for the Dask scheduler and a live worker before failing."
+        ),
+    ] = 60.0,
+    lease_expiry: Annotated[
+        float,
+        typer.Option(
+            help="Seconds without a heartbeat after which a client of this folder is stale."
+        ),
+    ] = 30.0,
 ) -> None:
     """Run a parameter sweep or Monte-Carlo study; resumes an interrupted one."""
     from .sweeps import SweepFileError, SweepResultsError, load_results, load_sweep, run_sweep
@@ -97,6 +109,10 @@ def sweep(
                         ("--samples", samples), ("--engine-threads", engine_threads)):  # fmt: skip
         if value is not None and value < 1:
             console.print(f"[red]bad input:[/red] {name} must be at least 1, got {value}")
+            raise typer.Exit(2)
+    for name, seconds in (("--worker-timeout", worker_timeout), ("--lease-expiry", lease_expiry)):
+        if not 0 < seconds < float("inf"):
+            console.print(f"[red]bad input:[/red] {name} must be a positive number of seconds")
             raise typer.Exit(2)
     try:
         overrides = _parse_set(set_)
@@ -125,17 +141,20 @@ def sweep(
             overwrite=overwrite,
             progress=progress,
             console=console,
+            worker_timeout=worker_timeout,
+            lease_expiry=lease_expiry,
+            notify=lambda text: console.print(text, markup=False, highlight=False),
         )
     except SweepResultsError as exc:
         console.print(f"[red]bad output folder:[/red] {exc}", highlight=False)
         raise typer.Exit(2) from None
     except KeyboardInterrupt:
-        from .sweeps import chunk_files
+        from .sweep_store import count_done
 
-        n = len(chunk_files(folder)) if folder.exists() else 0
         console.print(
-            f"[yellow]interrupted[/yellow]: {n} of {sw.n_chunks} chunks are in {folder}; run "
-            "the same command again to finish the rest"
+            f"[yellow]interrupted[/yellow]: {count_done(folder)} of {sw.n_chunks} chunks done; "
+            "run the same command again to finish",
+            highlight=False,
         )
         raise typer.Exit(130) from None
     except Exception as exc:  # noqa: BLE001 (a cluster, a worker or a chunk failed)
@@ -202,7 +221,7 @@ def summarize(
     figures: Annotated[bool, typer.Option(help="Write the PNG figures.")] = True,
 ) -> None:
     """Statistics per scheme and metric (CSV too), box plots and heatmaps of a sweep."""
-    from .sweeps import SweepResultsError, chunk_files, load_results, read_manifest
+    from .sweeps import SweepResultsError, load_results, read_manifest
     from .sweeps import summarize as summarize_frame
 
     try:
@@ -226,10 +245,10 @@ def summarize(
     if not chosen:
         chosen = kept if len(kept) <= 6 else [m for m in DEFAULT_FIGURE_METRICS if m in kept]
         chosen = chosen or kept[:6]
-    n_files, n_chunks = len(chunk_files(results)), manifest.get("n_chunks")
-    if n_chunks is not None and n_files < n_chunks:
+    n_runs, n_total = df["run"].nunique(), manifest.get("n_runs")
+    if n_total is not None and n_runs < n_total:
         console.print(
-            f"[yellow]incomplete[/yellow]: {n_files} of {n_chunks} chunks; statistics of the "
+            f"[yellow]incomplete[/yellow]: {n_runs} of {n_total} runs; statistics of the "
             "runs done so far"
         )
     stats = summarize_frame(df, kept, by or ())

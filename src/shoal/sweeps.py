@@ -66,6 +66,7 @@ reads the whole dataset.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
 import difflib
@@ -75,7 +76,6 @@ import json
 import math
 import os
 import re
-import shutil
 import time
 import tomllib
 import typing
@@ -1252,7 +1252,8 @@ def _canonical(obj: Any) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=str)
 
 
-def _fingerprint(sweep: Sweep) -> str:
+def _fingerprint_design(sweep: Sweep) -> str:
+    """The hash of the design: base data, parameters, drawn values, schemes, metrics, seed."""
     h = hashlib.sha256()
     h.update(FORMAT.encode())
     h.update(
@@ -1271,6 +1272,14 @@ def _fingerprint(sweep: Sweep) -> str:
     )
     h.update(np.ascontiguousarray(sweep.random_values, dtype="<f8").tobytes())
     return h.hexdigest()
+
+
+def _fingerprint(sweep: Sweep) -> str:
+    """The sweep's fingerprint: the design, the sweep file's content, the resolved base
+    scenario, shoal's version and the engine's source hash (:mod:`shoal.sweep_store`)."""
+    from .sweep_store import combine_fingerprint, fingerprint_parts
+
+    return combine_fingerprint(fingerprint_parts(sweep, _fingerprint_design(sweep)))
 
 
 # ---------------------------------------------------------------------------
@@ -1416,144 +1425,42 @@ def warm_worker() -> int:
 
 
 # ---------------------------------------------------------------------------
-# The results folder
+# The results folder (the store itself is shoal.sweep_store)
 # ---------------------------------------------------------------------------
+
+
+class SweepClusterError(RuntimeError):
+    """The Dask cluster cannot run the sweep (no scheduler, no live worker); says how to fix."""
 
 
 def _chunk_path(folder: Path, index: int) -> Path:
     return folder / f"chunk-{index:06d}.parquet"
 
 
-def _write_atomic(path: Path, write: Callable[[Path], None]) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        write(tmp)
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    try:  # make the rename itself durable
-        fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-    except OSError:  # pragma: no cover (not every filesystem allows it)
-        pass
-
-
-def write_chunk(folder: Path, index: int, table) -> Path:
-    """Write one chunk's table as ``chunk-NNNNNN.parquet``, atomically (idempotent)."""
-    import pyarrow.parquet as pq
-
-    path = _chunk_path(folder, index)
-    _write_atomic(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
-    return path
-
-
 def read_manifest(folder: str | Path) -> dict:
-    """The ``_sweep.json`` of a results folder."""
-    path = Path(folder) / MANIFEST
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SweepResultsError(f"{folder}: not a sweep's results folder (no {MANIFEST})") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise SweepResultsError(f"{path}: unreadable ({exc})") from None
+    """The description of the sweep in a results folder, from its index.
+
+    Raises:
+        SweepResultsError: not a results folder, an older shoal's folder, a damaged index.
+    """
+    from .sweep_store import read_index
+
+    return read_index(folder)
 
 
-def _chunk_ok(path: Path, fingerprint: str, rows: int) -> bool:
-    import pyarrow.parquet as pq
-
-    try:
-        md = pq.read_metadata(path)
-        meta = json.loads(md.metadata[_METADATA_KEY]) if md.metadata else {}
-    except Exception:  # noqa: BLE001 (any unreadable file is simply not done)
-        return False
-    return meta.get("fingerprint") == fingerprint and md.num_rows == rows
-
-
-def _prepare_folder(sweep: Sweep, folder: Path, overwrite: bool) -> dict:
-    import shoal
-
-    manifest = {
-        "format": FORMAT,
-        "fingerprint": sweep.fingerprint,
-        "shoal_version": shoal.__version__,
-        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        **sweep.describe(),
-        "sweep_file": _read_text(sweep.source),
-    }
-    if folder.exists():
-        old = None
-        if (folder / MANIFEST).exists():
-            old = read_manifest(folder)
-        elif any(folder.iterdir()):
-            raise SweepResultsError(
-                f"{folder}: exists and is not a sweep's results folder; expected an empty or "
-                "new folder (--output)"
-            )
-        if old is not None and overwrite:
-            _clear(folder)
-            old = None
-        if old is not None:
-            if old.get("fingerprint") != sweep.fingerprint:
-                raise SweepResultsError(
-                    f"{folder}: holds another sweep ({old.get('name')!r}, fingerprint "
-                    f"{str(old.get('fingerprint'))[:12]}, not {sweep.fingerprint[:12]}): the "
-                    "sweep file, its scenario or the sample count changed; use --overwrite to "
-                    "start again or --output for another folder"
-                )
-            if old.get("chunk_size") != sweep.chunk_size:
-                raise SweepResultsError(
-                    f"{folder}: was started with chunk_size {old.get('chunk_size')}, not "
-                    f"{sweep.chunk_size}; resume with --chunk-size {old.get('chunk_size')} "
-                    "(the numbers do not depend on it) or use --overwrite"
-                )
-            return old
-    folder.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(manifest, indent=1, default=str)
-    _write_atomic(folder / MANIFEST, lambda tmp: tmp.write_text(text, encoding="utf-8"))
-    return manifest
-
-
-def _read_text(path: str) -> str | None:
-    try:
-        return Path(path).read_text(encoding="utf-8")
-    except OSError:
-        return None
-
-
-def _clear(folder: Path) -> None:
-    for item in folder.iterdir():
-        if item.is_dir() and item.name == "_summary":
-            shutil.rmtree(item)
-        elif item.name == MANIFEST or _CHUNK_RE.match(item.name) or item.name.endswith(".tmp"):
-            item.unlink()
-
-
-def _done_chunks(sweep: Sweep, folder: Path) -> set[int]:
-    for tmp in folder.glob(".chunk-*.tmp"):  # left by a process killed while writing
-        try:
-            tmp.unlink()
-        except OSError:  # pragma: no cover
-            pass
-    done = set()
-    for path in folder.iterdir():
-        m = _CHUNK_RE.match(path.name)
-        if not m:
-            continue
-        i = int(m.group(1))
-        if i < sweep.n_chunks and _chunk_ok(path, sweep.fingerprint, sweep.chunk_rows(i)):
-            done.add(i)
-    return done
+def chunk_files(folder: str | Path) -> list[Path]:
+    """The ``chunk-*.parquet`` files of a results folder, in chunk order (not verified)."""
+    folder = Path(folder)
+    files = [p for p in folder.iterdir() if _CHUNK_RE.match(p.name)]
+    return sorted(files, key=lambda p: int(_CHUNK_RE.match(p.name).group(1)))
 
 
 # ---------------------------------------------------------------------------
 # Running a sweep
 # ---------------------------------------------------------------------------
+
+_WAIT_POLL_S = 0.5  # how often a client waiting on another client's chunks looks again
+_MAX_RESUBMITS = 3  # times a chunk lost with its worker is submitted again
 
 
 @dataclass
@@ -1563,7 +1470,7 @@ class SweepOutcome:
     Attributes:
         folder: the results folder.
         n_runs, n_chunks: the sweep's size.
-        chunks_before: chunks already there when it started (resumed).
+        chunks_before: chunks already done (verified) when it started.
         chunks_run: chunks run by this call.
         runs_run: runs simulated by this call.
         wall_time: seconds from the first chunk started to the last one written (not
@@ -1571,6 +1478,9 @@ class SweepOutcome:
         startup_time: seconds spent starting or connecting to a cluster and loading the
             compiled kernels on its workers.
         executor: ``local``, ``local-cluster (N workers)`` or the scheduler address.
+        chunks_done: chunks done in the folder at the end (this and other clients).
+        recomputed: ``(chunk, reason)`` of each chunk found bad and run again.
+        resubmitted: chunks submitted again after their Dask worker was lost.
     """
 
     folder: Path
@@ -1582,9 +1492,14 @@ class SweepOutcome:
     wall_time: float
     startup_time: float
     executor: str
+    chunks_done: int = -1
+    recomputed: list = field(default_factory=list)
+    resubmitted: int = 0
 
     @property
     def complete(self) -> bool:
+        if self.chunks_done >= 0:
+            return self.chunks_done == self.n_chunks
         return self.chunks_before + self.chunks_run == self.n_chunks
 
     @property
@@ -1604,110 +1519,96 @@ def run_sweep(
     progress: bool = False,
     console=None,
     on_chunk: Callable[[int, int, int], None] | None = None,
+    worker_timeout: float = 60.0,
+    lease_expiry: float | None = None,
+    notify: Callable[[str], None] | None = None,
 ) -> SweepOutcome:
-    """Run every missing chunk of ``sweep`` into ``folder``.
+    """Run every chunk of ``sweep`` that is not done (verified) into ``folder``.
 
     Args:
         sweep: from :func:`load_sweep`.
-        folder: the results folder (created; resumed if it holds this sweep).
+        folder: the results folder (created; resumed if it holds this sweep; joined
+            if another client is running this sweep there).
         scheduler: address of a Dask scheduler; the chunks run on its workers.
         workers: start a local Dask cluster of this many worker processes.
         client: a connected :class:`distributed.Client` to run on (left open); use it
             rather than ``scheduler`` where the process already has a client.
         engine_threads: engine threads per chunk (default: all cores here, 1 on Dask
             workers, so that workers do not oversubscribe the cores).
-        overwrite: start again in a folder that holds another (or this) sweep.
+        overwrite: start again in a folder that holds another (or this) sweep
+            (refused while another client is writing there).
         progress: show a Rich progress bar (chunks done, runs/s, time left).
         console: the Rich console of the progress bar.
         on_chunk: called as ``on_chunk(index, chunks_done, n_chunks)`` after each chunk
-            is written.
+            is written and recorded.
+        worker_timeout: seconds (on a Dask cluster) to wait for the scheduler to answer
+            and for at least one live worker before failing with
+            :class:`SweepClusterError`.
+        lease_expiry: seconds without a heartbeat after which this client's lease is
+            stale (default :data:`shoal.sweep_store.DEFAULT_LEASE_EXPIRY`).
+        notify: called with each line worth telling the user (chunks recomputed and
+            why, a stale client taken over, chunks retried after a lost worker).
 
     Raises:
-        SweepResultsError: ``folder`` holds something else.
+        SweepResultsError: ``folder`` may not be written, holds something else, or
+            another client is writing it while ``overwrite`` is asked.
+        SweepClusterError: no scheduler or no live worker within ``worker_timeout``.
     """
+    from .sweep_store import DEFAULT_LEASE_EXPIRY, SweepStore
+
     folder = Path(folder)
     if sum(x is not None for x in (scheduler, workers, client)) > 1:
         raise ValueError("give one of scheduler, workers or client")
     if workers is not None and workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    _prepare_folder(sweep, folder, overwrite)
-    done = _done_chunks(sweep, folder)
-    todo = [i for i in range(sweep.n_chunks) if i not in done]
-    before = len(done)
-    state = {"chunks": before, "runs": 0, "t0": None, "t1": None}
+    if not worker_timeout > 0:
+        raise ValueError(f"worker_timeout must be > 0 s, got {worker_timeout}")
+    tell = notify or (lambda text: None)
+    with SweepStore.open(
+        sweep,
+        folder,
+        overwrite=overwrite,
+        expiry=lease_expiry or DEFAULT_LEASE_EXPIRY,
+        notify=tell,
+    ) as store:
+        done = store.done_chunks()
+        todo = set(range(sweep.n_chunks)) - done
+        before = len(done)
+        state = {"chunks": 0, "runs": 0, "t0": None, "t1": None, "resubmitted": 0}
+        bar = _ProgressBar(sweep, before, progress, console)
 
-    bar = _ProgressBar(sweep, before, progress, console)
+        def finished(index: int, table) -> None:
+            store.write_chunk(index, table)
+            todo.discard(index)
+            state["chunks"] += 1
+            state["runs"] += len(sweep.chunk_runs(index))
+            bar.advance(state["runs"])
+            if on_chunk is not None:
+                on_chunk(index, before + state["chunks"], sweep.n_chunks)
 
-    def finished(index: int, table) -> None:
-        write_chunk(folder, index, table)
-        state["chunks"] += 1
-        state["runs"] += len(sweep.chunk_runs(index))
-        bar.advance(state["runs"])
-        if on_chunk is not None:
-            on_chunk(index, state["chunks"], sweep.n_chunks)
-
-    t_start = time.perf_counter()
-    startup = 0.0
-    if scheduler is None and workers is None and client is None:
-        executor = "local"
-        with bar:
-            state["t0"] = bar.start()
-            for i in todo:
-                finished(i, run_chunk(sweep.chunk_task(i, engine_threads)))
-            state["t1"] = time.perf_counter()
-    else:
-        from distributed import Client, LocalCluster, as_completed
-
-        cluster = None
-        own_client = client is None
-        try:
-            if client is not None:
-                executor = str(client.scheduler.address)
-            elif workers is not None:
-                executor = f"local-cluster ({workers} worker{'s' * (workers != 1)})"
-                cluster = LocalCluster(
-                    n_workers=workers,
-                    threads_per_worker=1,
-                    processes=True,
-                    host="127.0.0.1",
-                    dashboard_address=None,
-                    silence_logs=40,
-                )
-                client = Client(cluster)
-            else:
-                executor = scheduler
-                client = Client(scheduler, timeout="30s")
-            if todo:
-                client.run(warm_worker)
-            startup = time.perf_counter() - t_start
-            threads = engine_threads or 1
-            token = uuid.uuid4().hex[:8]
+        t_start = time.perf_counter()
+        startup = 0.0
+        if scheduler is None and workers is None and client is None:
+            executor = "local"
             with bar:
                 state["t0"] = bar.start()
-                futures = [
-                    client.submit(
-                        run_chunk,
-                        sweep.chunk_task(i, threads),
-                        key=f"shoal-sweep-{sweep.fingerprint[:12]}-{token}-chunk-{i:06d}",
-                        pure=False,
-                        retries=2,
-                    )
-                    for i in todo
-                ]
-                index_of = {f.key: i for f, i in zip(futures, todo, strict=True)}
-                try:
-                    for fut in as_completed(futures):
-                        finished(index_of[fut.key], fut.result())
-                        fut.release()
-                    state["t1"] = time.perf_counter()
-                except BaseException:
-                    client.cancel(futures)
-                    raise
-        finally:
-            if own_client and client is not None:
-                client.close()
-            if cluster is not None:
-                cluster.close()
+                while True:
+                    got, waiting = store.claim(todo, 1)
+                    if not got:
+                        if not waiting:
+                            break
+                        time.sleep(_WAIT_POLL_S)
+                        continue
+                    finished(got[0], run_chunk(sweep.chunk_task(got[0], engine_threads)))
+                state["t1"] = time.perf_counter()
+        else:
+            executor, startup = _run_on_dask(
+                sweep, store, todo, finished, bar, state, tell,
+                scheduler=scheduler, workers=workers, client=client,
+                engine_threads=engine_threads, worker_timeout=worker_timeout,
+            )  # fmt: skip
+        chunks_done = store.n_done()
+        recomputed = list(store.recomputed)
     t0 = state["t0"] if state["t0"] is not None else t_start
     t1 = state["t1"] if state["t1"] is not None else time.perf_counter()
     return SweepOutcome(
@@ -1715,12 +1616,186 @@ def run_sweep(
         n_runs=sweep.n_runs,
         n_chunks=sweep.n_chunks,
         chunks_before=before,
-        chunks_run=state["chunks"] - before,
+        chunks_run=state["chunks"],
         runs_run=state["runs"],
         wall_time=t1 - t0,
         startup_time=startup,
         executor=executor,
+        chunks_done=chunks_done,
+        recomputed=recomputed,
+        resubmitted=state["resubmitted"],
     )
+
+
+def _run_on_dask(
+    sweep, store, todo, finished, bar, state, tell, *, scheduler, workers, client,
+    engine_threads, worker_timeout,
+) -> tuple[str, float]:  # fmt: skip
+    """The chunks of ``todo`` on a Dask cluster; returns ``(executor, startup seconds)``."""
+    from distributed import Client, LocalCluster
+    from distributed import wait as dask_wait
+
+    t_start = time.perf_counter()
+    cluster = None
+    own_client = client is None
+    where = scheduler
+    try:
+        if client is not None:
+            executor = where = str(client.scheduler.address)
+        elif workers is not None:
+            executor = f"local-cluster ({workers} worker{'s' * (workers != 1)})"
+            cluster = LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                silence_logs=40,
+            )
+            client = Client(cluster)
+            where = executor
+        else:
+            executor = scheduler
+            try:
+                client = Client(scheduler, timeout=f"{worker_timeout}s")
+            except OSError as exc:
+                raise SweepClusterError(
+                    f"cannot reach the Dask scheduler at {scheduler} within {worker_timeout:g} "
+                    f"s ({exc}); check the address and that the scheduler runs, or wait "
+                    "longer with --worker-timeout SECONDS"
+                ) from None
+        if todo:
+            _wait_for_a_worker(client, where, worker_timeout)
+            _warm(client)
+        startup = time.perf_counter() - t_start
+        threads = engine_threads or 1
+        token = uuid.uuid4().hex[:8]
+        attempts: dict[int, int] = {}
+        pending: dict = {}
+
+        def submit(i: int) -> None:
+            n = attempts.get(i, 0)
+            key = f"shoal-sweep-{sweep.fingerprint[:12]}-{token}-chunk-{i:06d}-{n}"
+            fut = client.submit(
+                run_chunk, sweep.chunk_task(i, threads), key=key, pure=False, retries=2
+            )
+            pending[fut] = i
+
+        with bar:
+            state["t0"] = bar.start()
+            try:
+                no_worker_since = None
+                while True:
+                    if not pending:
+                        got, waiting = store.claim(todo, None)
+                        if not got:
+                            if not waiting:
+                                break
+                            time.sleep(_WAIT_POLL_S)
+                            continue
+                        for i in got:
+                            submit(i)
+                    try:
+                        ready, _ = dask_wait(
+                            list(pending), timeout=1.0, return_when="FIRST_COMPLETED"
+                        )
+                    except TimeoutError:
+                        ready = ()
+                    if not ready:
+                        no_worker_since = _check_workers(
+                            client, where, worker_timeout, no_worker_since
+                        )
+                        continue
+                    no_worker_since = None
+                    for fut in ready:
+                        i = pending.pop(fut)
+                        if fut.status == "finished":
+                            finished(i, fut.result())
+                            fut.release()
+                            continue
+                        exc = _lost_worker(fut)
+                        if exc is None or attempts.get(i, 0) >= _MAX_RESUBMITS:
+                            fut.result()  # raises the chunk's own error
+                        attempts[i] = attempts.get(i, 0) + 1
+                        state["resubmitted"] += 1
+                        tell(f"retrying chunk {i}: {exc}")
+                        fut.release()
+                        submit(i)
+                state["t1"] = time.perf_counter()
+            except BaseException:
+                with contextlib.suppress(Exception):
+                    client.cancel(list(pending))
+                raise
+    finally:
+        if own_client and client is not None:
+            with contextlib.suppress(Exception):
+                client.close(timeout=10)
+        if cluster is not None:
+            with contextlib.suppress(Exception):
+                cluster.close(timeout=10)
+    return executor, startup
+
+
+def _no_worker_error(where: str, timeout: float) -> SweepClusterError:
+    return SweepClusterError(
+        f"no Dask worker is alive at {where} (waited {timeout:g} s): start workers "
+        f"(`dask worker {where}`) and run the same command again (the chunks done are "
+        "kept), or wait longer with --worker-timeout SECONDS"
+    )
+
+
+def _wait_for_a_worker(client, where: str, timeout: float) -> None:
+    try:
+        client.wait_for_workers(1, timeout=timeout)
+    except TimeoutError:
+        raise _no_worker_error(where, timeout) from None
+
+
+def _warm(client) -> None:
+    """Load the compiled kernels on every worker, best effort: a worker that dies or
+    fails here costs nothing (its chunks are simply run elsewhere)."""
+    with contextlib.suppress(Exception):
+        client.run(warm_worker, on_error="ignore")
+
+
+def _check_workers(client, where: str, timeout: float, since: float | None) -> float | None:
+    """Fail when no worker (or no scheduler) has been alive for ``timeout`` seconds."""
+    try:
+        alive = len(client.nthreads()) > 0
+        why = None
+    except Exception as exc:  # noqa: BLE001 (the scheduler went away)
+        alive, why = False, exc
+    if alive:
+        return None
+    now = time.monotonic()
+    if since is None:
+        return now
+    if now - since > timeout:
+        if why is not None:
+            raise SweepClusterError(
+                f"lost the Dask scheduler at {where} ({type(why).__name__}: {why}) for "
+                f"{timeout:g} s: restart it and its workers and run the same command again "
+                "(the chunks done are kept), or wait longer with --worker-timeout SECONDS"
+            )
+        raise _no_worker_error(where, timeout)
+    return since
+
+
+def _lost_worker(fut) -> str | None:
+    """Why ``fut`` failed when its worker (or the scheduler) was lost, else None."""
+    from distributed.scheduler import KilledWorker
+
+    if fut.status == "cancelled":
+        return "the cluster cancelled it (a scheduler restart or lost connection)"
+    try:
+        exc = fut.exception(timeout=10)
+    except Exception as e:  # noqa: BLE001
+        return f"its result could not be fetched ({type(e).__name__})"
+    if isinstance(exc, KilledWorker):
+        return "the workers running it were lost"
+    if isinstance(exc, OSError):
+        return f"the connection to its worker failed ({type(exc).__name__})"
+    return None
 
 
 class _ProgressBar:
@@ -1783,29 +1858,28 @@ class _ProgressBar:
 # ---------------------------------------------------------------------------
 
 
-def chunk_files(folder: str | Path) -> list[Path]:
-    """The chunk files of a results folder, in chunk order."""
-    folder = Path(folder)
-    files = [p for p in folder.iterdir() if _CHUNK_RE.match(p.name)]
-    return sorted(files, key=lambda p: int(_CHUNK_RE.match(p.name).group(1)))
-
-
 def load_results(folder: str | Path):
-    """All rows of a results folder as a pandas DataFrame, sorted by run and vessel.
+    """All verified rows of a results folder as a pandas DataFrame, sorted by run and vessel.
 
-    Raises :class:`SweepResultsError` for a folder without chunks or with a
-    run and vessel in two rows (which a sweep never writes).
+    This is the verified loader: every chunk the index lists is checked
+    against its SHA-256, run range, row count and the sweep's fingerprint
+    before its rows are used (``pandas.read_parquet(RESULTS)`` checks nothing).
+    Chunks not done yet are absent.
+
+    Raises:
+        SweepResultsError: naming the folder and the chunk, for a chunk that does not
+            verify, a chunk file the index does not list, no chunk done, or a run and
+            vessel in two rows; the fix is to run the same ``shoal sweep`` again.
     """
     import pyarrow as pa
-    import pyarrow.parquet as pq
+
+    from .sweep_store import verified_tables
 
     folder = Path(folder)
-    if not folder.is_dir():
-        raise SweepResultsError(f"{folder}: no such folder")
-    files = chunk_files(folder)
-    if not files:
-        raise SweepResultsError(f"{folder}: no results (no chunk-*.parquet files)")
-    table = pa.concat_tables([pq.read_table(p) for p in files])
+    _, tables, _ = verified_tables(folder)
+    if not tables:
+        raise SweepResultsError(f"{folder}: no results yet (no chunk is done)")
+    table = pa.concat_tables(tables)
     df = table.to_pandas().sort_values(["run", "vessel"], kind="stable").reset_index(drop=True)
     if df.duplicated(["run", "vessel"]).any():
         dup = df[df.duplicated(["run", "vessel"], keep=False)].iloc[0]
