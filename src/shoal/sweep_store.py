@@ -106,7 +106,7 @@ _FINGERPRINT_TEXT = {
     "design": "the design (parameters, drawn values, schemes, metrics, samples or seed)",
     "scenario": "the base scenario's resolved values",
     "shoal_version": "shoal's version",
-    "engine": "the engine's source (its hash)",
+    "engine": "the engine's source",
 }
 
 
@@ -155,8 +155,10 @@ def _differences(old: dict, new: dict) -> list[str]:
     for key, what in _FINGERPRINT_TEXT.items():
         a, b = old.get(key), new.get(key)
         if a != b:
-            if key in ("shoal_version", "engine"):
+            if key == "shoal_version":
                 out.append(f"{what} ({a} there, {b} now)")
+            elif key == "engine":
+                out.append(f"{what} (hash {a} there, {b} now)")
             else:
                 out.append(what)
     return out
@@ -486,7 +488,20 @@ class SweepStore:
         folder.mkdir(parents=True, exist_ok=True)
         if read_marker(folder) is None:
             write_marker(folder, "sweep", "shoal sweep")
-        self.con = _open_index(folder / INDEX, create=True)
+        try:
+            self.con = _open_index(folder / INDEX, create=True)
+        except SweepResultsError:
+            if not overwrite:
+                raise
+            # --overwrite of a folder whose index is damaged: set the index aside (kept,
+            # not deleted) and start a new one; the chunk files are cleared as usual
+            aside = folder / f".{INDEX}.damaged-{self.client}"
+            os.replace(folder / INDEX, aside)
+            for suffix in ("-wal", "-shm"):
+                with contextlib.suppress(FileNotFoundError):
+                    os.replace(folder / (INDEX + suffix), folder / f"{aside.name}{suffix}")
+            self.notify(f"the damaged index was set aside as {aside.name}")
+            self.con = _open_index(folder / INDEX, create=True)
         try:
             self._register(overwrite)
             self._write_manifest()
@@ -571,7 +586,7 @@ class SweepStore:
                         "writing this folder; wait for it to finish or stop it, or use "
                         "--output for another folder"
                     )
-                if overwrite and meta:
+                if overwrite:
                     self._clear(con)
                     meta = {}
                 if "fingerprint" in meta:

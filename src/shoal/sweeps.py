@@ -1632,6 +1632,8 @@ def _run_on_dask(
     engine_threads, worker_timeout,
 ) -> tuple[str, float]:  # fmt: skip
     """The chunks of ``todo`` on a Dask cluster; returns ``(executor, startup seconds)``."""
+    import concurrent.futures
+
     from distributed import Client, LocalCluster
     from distributed import wait as dask_wait
 
@@ -1639,6 +1641,9 @@ def _run_on_dask(
     cluster = None
     own_client = client is None
     where = scheduler
+    # Dask logs every reconnection attempt with a traceback; shoal says what failed instead
+    quiet = contextlib.ExitStack()
+    quiet.enter_context(_quiet_logger("distributed"))
     try:
         if client is not None:
             executor = where = str(client.scheduler.address)
@@ -1722,6 +1727,13 @@ def _run_on_dask(
                         fut.release()
                         submit(i)
                 state["t1"] = time.perf_counter()
+            except (OSError, concurrent.futures.CancelledError) as exc:
+                # CommClosedError, FuturesCancelledError: the scheduler went away
+                raise SweepClusterError(
+                    f"lost the connection to the Dask scheduler at {where} "
+                    f"({type(exc).__name__}: {exc}): restart it and its workers and run the "
+                    "same command again (the chunks done are kept)"
+                ) from None
             except BaseException:
                 with contextlib.suppress(Exception):
                     client.cancel(list(pending))
@@ -1733,7 +1745,25 @@ def _run_on_dask(
         if cluster is not None:
             with contextlib.suppress(Exception):
                 cluster.close(timeout=10)
+        quiet.close()
     return executor, startup
+
+
+@contextlib.contextmanager
+def _quiet_logger(name: str):
+    """Only critical messages from the logger ``name`` and its children, for a while."""
+    import logging
+
+    names = [name] + [n for n in logging.root.manager.loggerDict if n.startswith(name + ".")]
+    loggers = [logging.getLogger(n) for n in names]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        for lg, level in zip(loggers, levels, strict=True):
+            lg.setLevel(level)
 
 
 def _no_worker_error(where: str, timeout: float) -> SweepClusterError:
