@@ -231,7 +231,7 @@ def test_truncated_garbage_and_swapped_chunks(finished, sweep_file, truth):
         _exact(load_results(out), truth)
 
 
-def test_file_not_in_the_index_and_beyond_the_last_chunk(finished, sweep_file, truth):
+def test_file_not_in_the_index_and_beyond_the_last_chunk(finished, sweep_file, truth, tmp_path):
     """A kill between the rename of a chunk file and its index commit; a stray chunk."""
 
     def unrecorded(out):
@@ -244,12 +244,18 @@ def test_file_not_in_the_index_and_beyond_the_last_chunk(finished, sweep_file, t
     text, told = _damage_and_recover(finished, sweep_file, truth, unrecorded)
     assert "not in the index" in text and "not in the index" in told[0]
 
-    def stray(out):
-        shutil.copyfile(out / "chunk-000000.parquet", out / "chunk-000099.parquet")
-        return 99
-
-    with pytest.raises(AssertionError):  # 99 is not a chunk of the sweep: not recomputed
-        _damage_and_recover(finished, sweep_file, truth, stray)
+    # a chunk file that is no chunk of this sweep: refused, then set aside (kept) at resume
+    out = tmp_path / "stray"
+    shutil.copytree(finished, out)
+    shutil.copyfile(out / "chunk-000000.parquet", out / "chunk-000099.parquet")
+    with pytest.raises(SweepResultsError, match="chunk 99 .*not in the index"):
+        load_results(out)
+    told = []
+    outcome = run_sweep(load_sweep(sweep_file, chunk_size=CHUNK), out, notify=told.append)
+    assert outcome.chunks_run == 0 and outcome.recomputed[0][0] == 99
+    assert "beyond this sweep's last chunk" in told[0] and ".chunk-000099.rejected-" in told[0]
+    _exact(load_results(out), truth)
+    assert len(pd.read_parquet(out)) == len(truth)
 
 
 def test_old_format_folder_is_refused(tmp_path, sweep_file):
@@ -413,6 +419,19 @@ def test_overwrite_is_refused_while_a_client_is_live(sweep_file, truth, tmp_path
         assert r.returncode == 2 and "refusing --overwrite" in r.stdout, r.stdout
         assert f"pid {os.getpid()}" in r.stdout
         assert len(_index_rows(out)) == 3  # nothing of the live sweep was touched
+        # a second client joins: it claims only what no live client holds, and leaves
+        # the live client's temporary file alone
+        tmp_file = out / f".chunk-{got[3]:06d}.{store.client}.tmp"
+        tmp_file.write_bytes(b"being written")
+        second = sweep_store.SweepStore.open(sw, out)
+        try:
+            assert second.done_chunks() == set(got[:3])
+            mine, held = second.claim(set(range(sw.n_chunks)), None)
+            assert got[3] not in mine and held == 1
+            assert sorted(mine) == sorted(set(range(sw.n_chunks)) - set(got))
+        finally:
+            second.close()
+        assert tmp_file.read_bytes() == b"being written"
     finally:
         store.close()
     r = _shoal(_sweep_args(sweep_file, out), cwd=tmp_path)
@@ -551,3 +570,48 @@ def test_dask_no_worker_scheduler_and_client_killed(sweep_file, truth, tmp_path)
         run_sweep(load_sweep(sweep_file, chunk_size=1), out, scheduler=address, worker_timeout=2)
     run_sweep(load_sweep(sweep_file, chunk_size=1), out)  # the final rerun, here
     _exact(load_results(out), truth)
+
+
+# ---------------------------------------------------------------------------
+# --output targets of `shoal sweep` (HOME and the working folder are temporary)
+# ---------------------------------------------------------------------------
+
+
+def test_sweep_output_targets_are_checked_before_any_work(sweep_file, tmp_path, monkeypatch):
+    from typer.testing import CliRunner
+
+    from shoal.cli import app
+    from shoal.safety import write_marker
+
+    home, work = tmp_path / "home", tmp_path / "work"
+    home.mkdir()
+    work.mkdir()
+    monkeypatch.setenv("HOME", str(home))
+    monkeypatch.chdir(work)
+    (work / "mine").mkdir()
+    (work / "mine" / "notes.txt").write_text("mine")
+    (work / "file.txt").write_text("mine")
+    (work / "run-results").mkdir()
+    write_marker(work / "run-results", "results", "shoal run")
+    (work / "run-results" / "metrics.csv").write_text("x")
+    cases = {
+        ".": "current folder",
+        str(home): "home folder",
+        str(work / "mine"): "was not written by shoal",
+        str(work / "file.txt"): "not a folder",
+        str(work / "run-results"): "`shoal run` results",
+    }
+    runner = CliRunner()
+    for target, says in cases.items():
+        for extra in ([], ["--overwrite"]):
+            args = ["sweep", str(sweep_file), "--output", target, "--no-progress", *extra]
+            r = runner.invoke(app, args)
+            assert r.exit_code == 2 and says in " ".join(r.output.split()), (target, r.output)
+            assert "runs in" not in r.output  # refused before any work
+    assert (work / "mine" / "notes.txt").read_text() == "mine"
+    assert (work / "file.txt").read_text() == "mine"
+    assert sorted(p.name for p in (work / "run-results").iterdir()) == [
+        ".shoal-folder.json",
+        "metrics.csv",
+    ]
+    assert sorted(p.name for p in home.iterdir()) == []

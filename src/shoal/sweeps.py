@@ -58,10 +58,12 @@ Runs are executed in chunks of ``chunk_size`` consecutive runs, each chunk one
 :func:`shoal.simulate` call with ``record_interval = 0`` (only the engine's
 accumulators, turned into metrics by :func:`shoal.metrics_table`). Each
 finished chunk is written at once as ``RESULTS/chunk-NNNNNN.parquet`` (a temp
-file, fsync, then rename), one row per run and vessel. ``RESULTS/_sweep.json``
-records the sweep and its fingerprint; running the same sweep into the same
-folder again runs only the chunks that are missing. ``pandas.read_parquet(RESULTS)``
-reads the whole dataset.
+file, fsync, then rename), one row per run and vessel, and then recorded in the
+folder's index ``RESULTS/_sweep.sqlite`` with its SHA-256 (:mod:`shoal.sweep_store`:
+fingerprint, checksums, client leases). Running the same sweep into the same
+folder again runs only the chunks that are not done (verified) and says why it
+recomputes any other. :func:`load_results` is the verified loader;
+``pandas.read_parquet(RESULTS)`` reads the same files but checks nothing.
 """
 
 from __future__ import annotations
