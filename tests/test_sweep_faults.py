@@ -90,6 +90,21 @@ def truth(sweep_file, tmp_path_factory) -> pd.DataFrame:
 
 
 @pytest.fixture(scope="module")
+def slow_file(tmp_path_factory) -> Path:
+    """The same sweep with runs 20 times longer: time to kill things mid-sweep."""
+    path = tmp_path_factory.mktemp("faults-slow") / "slow.toml"
+    path.write_text(SWEEP.replace('"simulation.t_end" = 10', '"simulation.t_end" = 200'))
+    return path
+
+
+@pytest.fixture(scope="module")
+def slow_truth(slow_file, tmp_path_factory) -> pd.DataFrame:
+    out = tmp_path_factory.mktemp("slow-truth") / "truth"
+    run_sweep(load_sweep(slow_file, chunk_size=N_RUNS), out)
+    return load_results(out)
+
+
+@pytest.fixture(scope="module")
 def finished(sweep_file, tmp_path_factory) -> Path:
     """A finished folder in chunks of 2 (copied by the tests that damage it)."""
     out = tmp_path_factory.mktemp("finished") / "done"
@@ -141,6 +156,13 @@ def _wait_for(cond, proc=None, timeout: float = 60, what: str = "") -> None:
             pytest.fail(f"the process ended before {what}: {proc.stdout.read()}")
         assert time.monotonic() < deadline, f"timed out waiting for {what}"
         time.sleep(0.01)
+
+
+def _n_leases(folder: Path) -> int:
+    try:
+        return len(_index_rows(folder, "leases"))
+    except sqlite3.Error:
+        return 0
 
 
 def _n_indexed(folder: Path) -> int:
@@ -520,56 +542,68 @@ def _n_workers(address: str) -> int:
         return len(c.nthreads())
 
 
-def test_dask_workers_killed_at_warm_up_and_mid_sweep(sweep_file, truth, tmp_path):
+def test_dask_workers_killed_at_warm_up_and_mid_sweep(slow_file, slow_truth, tmp_path):
     out = tmp_path / "dask"
     with cluster(tmp_path, n_workers=2) as (address, procs):
         _wait_for(lambda: _n_workers(address) == 2, timeout=60, what="two workers")
         # a worker killed during the warm-up, then the other one mid-sweep; a fresh one joins
-        proc = _start(_sweep_args(sweep_file, out, "--scheduler", address), tmp_path)
-        time.sleep(2.5)  # the client is connecting and warming the workers up
+        proc = _start(_sweep_args(slow_file, out, "--scheduler", address), tmp_path)
+        # the client holds its lease and has no chunk done: it is connecting to the
+        # scheduler or warming the workers up (loading the compiled kernels)
+        _wait_for(lambda: _n_leases(out) == 1, proc, timeout=60, what="the lease")
+        time.sleep(0.3)
+        assert _n_indexed(out) == 0
         procs[1].kill()
         _wait_for(lambda: _n_indexed(out) >= 3, proc, timeout=90, what="3 chunks")
         procs.append(_worker(address, 9, open(os.devnull, "w"), _env(tmp_path)))
         procs[2].kill()
         text, _ = proc.communicate(timeout=TIMEOUT)
         assert proc.returncode == 0, text
-    _exact(load_results(out), truth)
+        assert "Traceback" not in text
+    _exact(load_results(out), slow_truth)
 
 
-def test_dask_no_worker_scheduler_and_client_killed(sweep_file, truth, tmp_path):
+def _dask_args(slow_file, out, address):
+    return _sweep_args(slow_file, out, "--scheduler", address, "--worker-timeout", 3)
+
+
+def test_dask_no_worker_scheduler_and_client_killed(slow_file, slow_truth, tmp_path):
     out = tmp_path / "dask"
     with cluster(tmp_path, n_workers=1) as (address, procs):
         _wait_for(lambda: _n_workers(address) == 1, timeout=60, what="a worker")
         # the client killed mid-sweep
-        proc = _start(_sweep_args(sweep_file, out, "--scheduler", address), tmp_path)
+        proc = _start(_dask_args(slow_file, out, address), tmp_path)
         _wait_for(lambda: _n_indexed(out) >= 2, proc, timeout=90, what="2 chunks")
         proc.kill()
         proc.wait(timeout=TIMEOUT)
         proc.stdout.close()
-        # every worker dead: a clear error within the timeout, not a hang
+        # the only worker killed mid-sweep: a clear error within the timeout, not a hang
+        proc = _start(_dask_args(slow_file, out, address), tmp_path)
+        n = _n_indexed(out)
+        _wait_for(lambda: _n_indexed(out) > n, proc, timeout=90, what="one more chunk")
         procs[1].kill()
-        procs[1].wait(timeout=TIMEOUT)
         t0 = time.monotonic()
-        r = _shoal(_sweep_args(sweep_file, out, "--scheduler", address, "--worker-timeout", 3),
-                   cwd=tmp_path)  # fmt: skip
+        text, _ = proc.communicate(timeout=TIMEOUT)
+        assert proc.returncode == 1 and "no Dask worker is alive" in text, text
+        assert "--worker-timeout" in text and "Traceback" not in text
+        assert time.monotonic() - t0 < 30
+        # no worker at the start: the same, at once
+        r = _shoal(_dask_args(slow_file, out, address), cwd=tmp_path)
         assert r.returncode == 1 and "no Dask worker is alive" in r.stdout, r.stdout
-        assert "--worker-timeout" in r.stdout and time.monotonic() - t0 < 60
         # the scheduler killed mid-sweep
         procs.append(_worker(address, 1, open(os.devnull, "w"), _env(tmp_path)))
-        proc = _start(
-            _sweep_args(sweep_file, out, "--scheduler", address, "--worker-timeout", 3), tmp_path
-        )
+        proc = _start(_dask_args(slow_file, out, address), tmp_path)
         n = _n_indexed(out)
-        _wait_for(lambda: _n_indexed(out) >= n + 1, proc, timeout=90, what="one more chunk")
+        _wait_for(lambda: _n_indexed(out) > n, proc, timeout=90, what="one more chunk")
         procs[0].kill()
         text, _ = proc.communicate(timeout=TIMEOUT)
-        if proc.returncode != 0:  # it may have finished before the scheduler died
-            assert proc.returncode == 1 and "Dask scheduler" in text, text
-            assert "Traceback" not in text
+        assert proc.returncode == 1 and "Dask scheduler" in text, text
+        assert "Traceback" not in text
+        assert _n_indexed(out) < N_RUNS
     with pytest.raises(SweepClusterError, match="cannot reach the Dask scheduler"):
-        run_sweep(load_sweep(sweep_file, chunk_size=1), out, scheduler=address, worker_timeout=2)
-    run_sweep(load_sweep(sweep_file, chunk_size=1), out)  # the final rerun, here
-    _exact(load_results(out), truth)
+        run_sweep(load_sweep(slow_file, chunk_size=1), out, scheduler=address, worker_timeout=2)
+    run_sweep(load_sweep(slow_file, chunk_size=1), out)  # the final rerun, here
+    _exact(load_results(out), slow_truth)
 
 
 # ---------------------------------------------------------------------------
