@@ -17,8 +17,9 @@ the outcome of each fault:
 2. every truncation length of that file (every ``--stride``-th byte);
 3. ``--swaps`` random ordered pairs of chunk files (0: every pair) copied one
    over the other;
-4. ``--kills`` runs of ``shoal sweep`` killed (SIGKILL) at a random moment,
-   each followed by the next; then a final rerun compared with the truth.
+4. ``--kills`` rounds of ``shoal sweep`` killed (SIGKILL) at a random moment
+   after its first chunk, each into a new folder and followed by a rerun that
+   is compared with the truth.
 
 Served-wrong counts must be 0: a fault is either refused, or recomputed.
 """
@@ -75,14 +76,15 @@ def same(a: pd.DataFrame, b: pd.DataFrame) -> bool:
     return True
 
 
-def pyarrow_alone(path: Path, original) -> str:
+def pyarrow_alone(path: Path, original: pd.DataFrame) -> str:
     """What reading the file without the store gives: same, changed or unreadable."""
     try:
-        table = pq.read_table(path)
+        df = pq.read_table(path).to_pandas()
     except Exception:  # noqa: BLE001
         return "unreadable"
+    # DataFrame.equals: NaN equals NaN (diverged_at is NaN for a run that did not diverge)
     try:
-        return "same values" if table.equals(original) else "changed values"
+        return "same values" if df.equals(original) else "changed values"
     except Exception:  # noqa: BLE001
         return "changed values"
 
@@ -151,7 +153,7 @@ def main() -> None:
         shutil.copytree(base, folder)
         path = folder / f"chunk-{k:06d}.parquet"
         good = path.read_bytes()
-        original = pq.read_table(path)
+        original = pq.read_table(path).to_pandas()
 
         # 1. single-bit flips
         results = []
@@ -191,7 +193,7 @@ def main() -> None:
             pairs = random.Random(2).sample(pairs, min(args.swaps, len(pairs)))
         for i, j in pairs:
             (folder / f"chunk-{j:06d}.parquet").write_bytes(files[i])
-            original_j = pq.read_table(io_bytes(files[j]))
+            original_j = pq.read_table(io_bytes(files[j])).to_pandas()
             results.append(classify(folder, sweep, j, truth, original_j))
             (folder / f"chunk-{j:06d}.parquet").write_bytes(files[j])
         report["swaps"] = {"cases": len(results), **count(results)}
@@ -210,33 +212,37 @@ def io_bytes(data: bytes):
     return io.BytesIO(data)
 
 
-def kill_runs(sweep_file: Path, out: Path, kills: int, truth) -> dict:
+def kill_runs(sweep_file: Path, folder: Path, kills: int, truth) -> dict:
+    """``kills`` rounds: a sweep into a new folder killed at a random moment after its
+    first chunk, then run again; the folder compared with the truth."""
     rng = random.Random(1)
     env = dict(os.environ, PYTHONPATH=str(REPO / "src"))
-    cmd = [sys.executable, "-m", "shoal.cli", "sweep", str(sweep_file), "--output", str(out),
-           "--chunk-size", str(CHUNK), "--no-progress"]  # fmt: skip
-    outcomes = {"killed": 0, "finished before the kill": 0}
-    for _ in range(kills):
+    outcomes = {"rounds": kills, "killed mid-sweep": 0, "finished before the kill": 0,
+                "rerun_exit_0": 0, "rows_lost": 0, "rows_duplicated": 0,
+                "rounds_equal_to_truth": 0, "chunks_done_at_kill": []}  # fmt: skip
+    for k in range(kills):
+        out = folder / f"round-{k}"
+        cmd = [sys.executable, "-m", "shoal.cli", "sweep", str(sweep_file), "--output",
+               str(out), "--chunk-size", str(CHUNK), "--no-progress"]  # fmt: skip
         proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(rng.uniform(2.5, 6.0))  # after the start-up, mostly in the middle of chunks
+        deadline = time.monotonic() + 120
+        while sweep_store.count_done(out) < 1 and proc.poll() is None:
+            assert time.monotonic() < deadline
+            time.sleep(0.005)
+        time.sleep(rng.uniform(0.0, 2.0))
         if proc.poll() is None:
             proc.send_signal(signal.SIGKILL)
-            outcomes["killed"] += 1
+            outcomes["killed mid-sweep"] += 1
         else:
             outcomes["finished before the kill"] += 1
         proc.wait(timeout=300)
-    t0 = time.perf_counter()
-    r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
-    df = load_results(out)
-    outcomes.update(
-        final_rerun_exit=r.returncode,
-        final_rerun_s=round(time.perf_counter() - t0, 1),
-        rows=len(df),
-        rows_expected=len(truth),
-        duplicated=int(df.duplicated(["run", "vessel"]).sum()),
-        equal_to_truth=same(df, truth),
-        recomputed_messages=r.stdout.count("recomputing chunk"),
-    )
+        outcomes["chunks_done_at_kill"].append(sweep_store.count_done(out))
+        r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
+        outcomes["rerun_exit_0"] += r.returncode == 0
+        df = load_results(out)
+        outcomes["rows_lost"] += len(truth) - len(df.drop_duplicates(["run", "vessel"]))
+        outcomes["rows_duplicated"] += int(df.duplicated(["run", "vessel"]).sum())
+        outcomes["rounds_equal_to_truth"] += same(df, truth)
     return outcomes
 
 
