@@ -22,6 +22,15 @@ the outcome of each fault:
    is compared with the truth.
 
 Served-wrong counts must be 0: a fault is either refused, or recomputed.
+
+Measured (2 shared cores, ``--stride 1 --kills 10 --swaps 300``, about 9 min):
+chunk 0 is 5,302 bytes. Of its 42,416 single-bit flips, pyarrow alone read
+16,451 with the same values, 4,304 with changed values and failed on 21,661;
+the store refused all 42,416 in ``load_results`` (naming the chunk) and took
+all 42,416 for not done at resume (85 resumed for real: all equal to the truth
+bit for bit). All 5,302 truncations and 300 swaps: refused and recomputed.
+10 of 10 client kills mid-sweep (2 to 28 of 50 chunks done): each rerun
+exited 0 with 0 rows lost, 0 duplicated, equal to the truth.
 """
 
 from __future__ import annotations
