@@ -575,3 +575,24 @@ def test_results_commands_and_run_exclude_each_other(work, results):
         res = invoke("run", "--output", results, *FAST)
         assert res.exit_code == 2 and "in use by another shoal process" in res.output
     assert sorted(p.name for p in work.iterdir()) == ["res"]
+
+
+def test_a_torn_marker_write_leaves_a_folder_shoal_still_takes(tmp_path, monkeypatch):
+    # A kill between writing the marker's temporary file and renaming it leaves only
+    # that temporary file: the folder must still count as empty, not as a user's.
+    from shoal import safety
+
+    monkeypatch.chdir(tmp_path)
+    folder = tmp_path / "res"
+    folder.mkdir()
+    (folder / f"{safety.MARKER}{safety._MARKER_TMP}123-abcd").write_text('{"writ')
+    assert safety.check_output_target(folder, "results") == folder
+    safety.write_marker(folder, "results", "test")
+    assert safety.is_shoal_folder(folder, "results")
+    assert [p.name for p in folder.iterdir() if p.name != safety.MARKER] == [
+        f"{safety.MARKER}{safety._MARKER_TMP}123-abcd"
+    ]
+    (folder / "user.txt").write_text("mine")
+    (folder / safety.MARKER).unlink()
+    with pytest.raises(safety.OutputTargetError, match="not written by shoal"):
+        safety.check_output_target(folder, "results")

@@ -66,6 +66,8 @@ __all__ = [
 MARKER = ".shoal-folder.json"
 """Name of the marker file shoal writes into every folder it creates."""
 
+_MARKER_TMP = ".tmp-"  # MARKER + this + pid-random: a marker being written
+
 KINDS = ("results", "sweep", "figures", "animation")
 _KIND_TEXT = {
     "results": "`shoal run` results",
@@ -136,7 +138,19 @@ def write_marker(folder: str | os.PathLike, kind: str, command: str) -> Path:
         "pid": os.getpid(),
         "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
-    path.write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
+    # Whole or not at all: a kill mid-write must not leave a folder with a torn
+    # marker (which no later run would then touch); a stray temporary marker is
+    # ignored by check_output_target.
+    tmp = path.with_name(f"{MARKER}{_MARKER_TMP}{os.getpid()}-{secrets.token_hex(4)}")
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(json.dumps(record, indent=1) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
     return path
 
 
@@ -231,7 +245,9 @@ def check_output_target(folder: str | os.PathLike, kind: str, *, option: str = "
             )
         if marker is None:
             try:
-                empty = not any(target.iterdir())
+                empty = not any(
+                    not e.name.startswith(MARKER + _MARKER_TMP) for e in target.iterdir()
+                )
             except OSError as exc:
                 raise OutputTargetError(
                     f"output folder {shown}: cannot be read ({exc}); {fix}"
@@ -568,6 +584,9 @@ def _swap_in(tmp: Path, folder: Path, kind: str, option: str) -> None:
             f"is not a folder; it was left as it is; {fix}"
         )
     if not is_shoal_folder(folder, kind):
+        for stray in folder.glob(f"{MARKER}{_MARKER_TMP}*"):  # a marker a kill tore: ours
+            with contextlib.suppress(OSError):
+                stray.unlink()
         try:
             os.rmdir(folder)  # empty and unmarked: nothing of anyone's is lost
         except OSError:
