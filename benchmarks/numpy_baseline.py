@@ -4,7 +4,7 @@ This module is the *slow baseline* of the speed benchmark and an *independent ch
 of the compiled engine.  It simulates the closed loop of Fu, Wang, Ji, Wang,
 "Formation Control of Unmanned Vessels with Saturation Constraint and Extended State
 Observation", J. Mar. Sci. Eng. 2021, 9, 772, exactly as read in
-``shared/paper/READING.md`` (three CyberShip-II-like vessels following a virtual
+``docs/reading-of-the-paper.md`` (three CyberShip-II-like vessels following a virtual
 leader on a "U" path, backstepping controller with a saturation-constraint (SC)
 function, an extended state observer (ESO) or a high-gain-type disturbance observer
 (HGO), actuator clipping).
@@ -31,7 +31,7 @@ import numpy as np
 # --------------------------------------------------------------------------------------
 
 #: Default actuator limits (tau_u [N], tau_v [N], tau_r [N m]); Table 2 of the paper is
-#: lost, see READING.md item 10.
+#: lost, see docs/reading-of-the-paper.md#actuator-limits.
 TAU_MAX = (10.0, 10.0, 5.0)
 
 #: Table 1 of the paper (nominal model coefficients).
@@ -60,16 +60,16 @@ ETA0 = np.array(
     ]
 )
 
-#: Controller gains (READING.md item 6).
+#: Controller gains (docs/reading-of-the-paper.md#controller).
 KP = 10.0
 KQ = 10.0
 K_GAIN = np.array([0.65, 1.0, 1.2])  # K = diag(0.65, 1, 1.2)
 
-#: SC function parameters (READING.md item 4).
+#: SC function parameters (docs/reading-of-the-paper.md#sc-function).
 SC_W = 0.59
 SC_P = 0.6
 
-#: ESO fal() parameters (READING.md item 5), the same for the three channels.
+#: ESO fal() parameters (docs/reading-of-the-paper.md#eso-gains), the same for the three channels.
 ESO_B = 0.5
 ESO_D = 0.1
 ESO_W0 = 3.0
@@ -182,7 +182,7 @@ def fal(e: np.ndarray, b: float, d: float) -> np.ndarray:
 
 
 def cbar(psi: float, x: np.ndarray, model: Model, mode: str) -> np.ndarray:
-    """Earth-frame Coriolis-like matrix Cbar(psi, x) (READING.md item 3).
+    """Earth-frame Coriolis-like matrix Cbar(psi, x) (docs/reading-of-the-paper.md#cbar).
 
     kinematic: Cbar = -R M S(x_3) R^T
     full:      Cbar = R (C(R^T x) - M S(x_3)) R^T
@@ -241,7 +241,7 @@ def leader(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def formation_reference(
     eta_t: np.ndarray, eta_t_dot: np.ndarray, eta_t_ddot: np.ndarray, eps: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Desired pose of one follower (READING.md item 6).
+    """Desired pose of one follower (docs/reading-of-the-paper.md#controller).
 
     eta_d      = eta_t + R(psi_t) eps
     eta_d_dot  = eta_t_dot + R(psi_t) S(r_t) eps

@@ -1,4 +1,7 @@
-"""Model uncertainty tau_g and disturbance tau_d (Eq. 36-37, READING.md item 2)."""
+"""Model uncertainty tau_g and disturbance tau_d (Eq. 36-37).
+
+See docs/reading-of-the-paper.md#plant-scale.
+"""
 
 from __future__ import annotations
 

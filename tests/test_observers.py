@@ -1,5 +1,8 @@
-"""Observers: fal, the ESO gains and poles (Eq. 9, READING.md item 5), the ESO on a known
-constant disturbance, and the HGO's error dynamics of Eq. 42 (READING.md item 8)."""
+"""Observers: fal, the ESO gains and poles (Eq. 9), the ESO on a known constant disturbance,
+and the HGO's error dynamics of Eq. 42.
+
+See docs/reading-of-the-paper.md#eso-gains and docs/reading-of-the-paper.md#hgo.
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,7 @@
-"""The paper's claims (READING.md item 12) on the default paper run, and the results files."""
+"""The paper's claims on the default paper run, and the results files.
+
+See docs/reading-of-the-paper.md#claims.
+"""
 
 from __future__ import annotations
 

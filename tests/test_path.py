@@ -1,4 +1,7 @@
-"""Virtual-leader paths (Eq. 35, READING.md item 9) and the formation reference (Eq. 4, 13-14)."""
+"""Virtual-leader paths (Eq. 35) and the formation reference (Eq. 4, 13-14).
+
+See docs/reading-of-the-paper.md#leader-heading.
+"""
 
 from __future__ import annotations
 
@@ -41,7 +44,10 @@ def joint_times(path):
 
 
 def eq35(t):
-    """Eq. 35 typed out, with the continuous heading of READING.md item 9."""
+    """Eq. 35 typed out, with the continuous heading.
+
+    See docs/reading-of-the-paper.md#leader-heading.
+    """
     if t < 40 * PI:
         return (t, 50.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 0.0)
     if t < 60 * PI:
@@ -73,7 +79,7 @@ def test_u_path_landmarks():
         100 * PI: (0.0, 10.0, -PI),
     }.items():
         np.testing.assert_allclose(U_PATH.evaluate(t)[0], (x, y, psi), atol=1e-9)
-    # continuous heading: never a jump of pi mid-turn (READING.md item 9)
+    # continuous heading: never a jump of pi mid-turn (docs/reading-of-the-paper.md#leader-heading)
     t = np.linspace(0, 100 * PI, 20001)
     psi = U_PATH.evaluate(t)[0][:, 2]
     assert np.abs(np.diff(psi)).max() < 0.05 * (t[1] - t[0]) * 1.001

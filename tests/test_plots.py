@@ -36,7 +36,7 @@ def paper(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def diverged(tmp_path_factory):
-    """The printed ESO gains: SC-ESO and ESO diverge (READING.md item 5)."""
+    """The printed ESO gains: SC-ESO and ESO diverge (docs/reading-of-the-paper.md#eso-gains)."""
     return _results(tmp_path_factory.mktemp("plots") / "printed",
                     **{"simulation.t_end": 80.0, "eso.gains": "printed"})  # fmt: skip
 

@@ -1,6 +1,6 @@
 """The generalized SC function of Eq. 12, the CLIP and IDENTITY kinds, and the actuator clip.
 
-Reference: READING.md item 4. Every property is checked against the formula
+Reference: docs/reading-of-the-paper.md#sc-function. Every property is checked against the formula
 or against its own mathematical consequence, never against the code's output.
 """
 
@@ -41,7 +41,7 @@ def q_range(w, p, qmax):
 
 
 def sc_formula(e, w, p):
-    """Eq. 12 typed out from READING.md item 4."""
+    """Eq. 12 typed out from docs/reading-of-the-paper.md#sc-function."""
     if abs(e) <= w:
         return e
     if e > w:

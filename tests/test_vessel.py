@@ -1,6 +1,6 @@
 """The vessel model (Eq. 1-3): rotation, earth-frame matrices, property (b), compiled kernels.
 
-References: READING.md items 1 and 3, the identity dR/dt = R S(r), and the
+References: docs/reading-of-the-paper.md#vessel and #cbar, the identity dR/dt = R S(r), and the
 kinematic relation eta_dot = R nu, from which the earth-frame form of Eq. 3
 follows. The compiled scalar kernels are checked against the NumPy matrices.
 """
@@ -134,7 +134,7 @@ def test_earth_frame_form_of_eq3(reading, p, psi, nu, nu_dot):
     """R (M nu_dot [+ C(nu) nu]) = Mbar eta_ddot + Cbar(psi, eta_dot) eta_dot.
 
     With eta_dot = R nu and eta_ddot = R S(r) nu + R nu_dot (from dR/dt = R S(r)); the
-    bracket is present in the FULL reading only (READING.md item 3).
+    bracket is present in the FULL reading only (docs/reading-of-the-paper.md#cbar).
     """
     R = rotation_matrix(psi)
     M = mass_matrix(p)

@@ -600,7 +600,7 @@ def _print_table3(t3, reading: str) -> None:
 
 
 def _print_checks(mt, result) -> None:
-    table = Table(title="Checks of the paper's claims (READING.md item 12)")
+    table = Table(title="Checks of the paper's claims (docs/reading-of-the-paper.md#claims)")
     for col in ("scheme", "vessel", "peak |tau| u/v/r (limit)", "saturated %", "t formation (s)",
                 "min dist (m)", "est. err < 0.02 N after 100 s"):  # fmt: skip
         table.add_column(col)
@@ -643,7 +643,8 @@ def _print_readings(scenario, chosen: str, options) -> None:
     labels.append(("all", "SC-ESO"))
     res = _simulate(runs, replace(options, record_interval=0), "baseline readings")
     mt = metrics_table(res)
-    table = Table(title="Baseline readings (READING.md item 7): IAE of y_e and x_e, vessels 1/2/3")
+    table = Table(title="Baseline readings (docs/reading-of-the-paper.md#baselines): "
+                  "IAE of y_e and x_e, vessels 1/2/3")  # fmt: skip
     for col in ("reading", "scheme", "IAE y_e", "IAE x_e", "saturated % (sway)", "diverged"):
         table.add_column(col)
     for i, (reading, name) in enumerate(labels):

@@ -1,4 +1,5 @@
-"""Performance metrics (Fu et al. 2021, Table 3, and the checks of READING.md item 12).
+"""Performance metrics (Fu et al. 2021, Table 3; the claim checks of
+docs/reading-of-the-paper.md#claims).
 
 Definitions over [0, T], for a signal e(t) (a component of eta_e, or |v_e|)::
 

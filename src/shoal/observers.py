@@ -62,7 +62,8 @@ DERIVATIVE_SIGNATURE = types.void(_vec, _vec, types.float64, _vec, _vec, _vec, _
 
 PRINTED_ESO_GAINS = (0.9, 3.0, 8.9)
 """lambda_1..3 as printed in Eq. 40. With beta = 0.5, delta = 0.1 the linear-zone
-error polynomial s^3 + 2.846 s^2 + 9.487 s + 28.14 is not Hurwitz (READING.md item 5)."""
+error polynomial s^3 + 2.846 s^2 + 9.487 s + 28.14 is not Hurwitz
+(docs/reading-of-the-paper.md#eso-gains)."""
 
 
 class ObserverKernels(NamedTuple):
@@ -116,7 +117,7 @@ def bandwidth_gains(omega0: float = 3.0, beta: float = 0.5, delta: float = 0.1):
 
     In the linear zone fal(e) = e / delta^(1 - beta), so
     lambda = delta^(1 - beta) (3 omega0, 3 omega0^2, omega0^3) gives the error
-    polynomial (s + omega0)^3 (READING.md item 5). omega0 in rad/s.
+    polynomial (s + omega0)^3 (docs/reading-of-the-paper.md#eso-gains). omega0 in rad/s.
     """
     k = delta ** (1.0 - beta)
     return (k * 3 * omega0, k * 3 * omega0**2, k * omega0**3)
@@ -300,7 +301,9 @@ _HGO_KERNELS = ObserverKernels(_hgo_init, _hgo_estimate, _hgo_derivative)
 
 @dataclass(frozen=True)
 class HGO(Observer):
-    """Disturbance observer with exactly the error dynamics of Eq. 42 (READING.md item 8).
+    """Disturbance observer with exactly the error dynamics of Eq. 42.
+
+    See docs/reading-of-the-paper.md#hgo.
 
     Eq. 42, d_hat_dot = Y (d - d_hat), needs the unknown d = theta. This
     Chen-type form is implementable from eta, eta_dot and tau::

@@ -227,7 +227,9 @@ def leader_state(table, n_seg, speed, t, out):
 
 
 def paper_u_path() -> Path:
-    """The paper's 'U' trajectory (Eq. 35) with a continuous heading (READING.md item 9).
+    """The paper's 'U' trajectory (Eq. 35) with a continuous heading.
+
+    See docs/reading-of-the-paper.md#leader-heading.
 
     x = t, y = 50 for t < 40 pi; x = 40 pi + 20 sin 0.05t, y = 30 + 20 cos 0.05t
     for 40 pi <= t < 60 pi; x = 100 pi - t, y = 10 after. Heading 0, then

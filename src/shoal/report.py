@@ -5,7 +5,7 @@ elsewhere). The page needs nothing beside itself: the figures are embedded as
 base64 PNG, the style is inline, and there is no script. It holds
 
 * a summary of the run, with any divergence in red;
-* the checks of the paper's claims (READING.md item 12), each marked PASS,
+* the checks of the paper's claims (docs/reading-of-the-paper.md#claims), each marked PASS,
   FAIL or n/a, with what was measured (:func:`claim_checks`);
 * Table 3 beside the paper's values (when the paper's four schemes ran), and
   the main metrics of every scheme and vessel;
@@ -35,17 +35,23 @@ HULL_LENGTH = 1.2
 """Length (m) of the paper's model ship (Table 1): closer than this, two hulls touch."""
 
 CHOICE_NOTES = {
-    "baseline_reading": "how the baselines ESO, HGO and none are built (READING.md item 7)",
-    "eso_gains": "which ESO gains (READING.md item 5: the printed ones are not Hurwitz)",
+    "baseline_reading": "how the baselines ESO, HGO and none are built "
+    "(docs/reading-of-the-paper.md#baselines)",
+    "eso_gains": "which ESO gains (the printed ones are not Hurwitz; "
+    "docs/reading-of-the-paper.md#eso-gains)",
     "eso_gains_values": "lambda_1..3 used",
     "eso_bandwidth_rad_s": "w0 of the bandwidth gains",
-    "tau_max": "actuator limits (N, N, N m); the paper's Table 2 is lost (item 10)",
-    "hgo_gain_Y": "HGO gain Y (1/s); not given by the paper (item 8)",
-    "plant_scale": "plant = scale x Table 1 ('each coefficient has a 5% error', item 2)",
-    "cbar_reading": "Cbar of Eq. 3 (item 3)",
-    "leader_heading": "psi_t of the leader (item 9)",
-    "theta_hat": "the disturbance estimate from the ESO state",
-    "metrics_integration": "how IAE, ISE and RMSE are integrated (item 11)",
+    "tau_max": "actuator limits (N, N, N m); the paper's Table 2 is lost "
+    "(docs/reading-of-the-paper.md#actuator-limits)",
+    "hgo_gain_Y": "HGO gain Y (1/s); not given by the paper (docs/reading-of-the-paper.md#hgo)",
+    "plant_scale": "plant = scale x Table 1 ('each coefficient has a 5% error', "
+    "docs/reading-of-the-paper.md#plant-scale)",
+    "cbar_reading": "Cbar of Eq. 3 (docs/reading-of-the-paper.md#cbar)",
+    "leader_heading": "psi_t of the leader (docs/reading-of-the-paper.md#leader-heading)",
+    "theta_hat": "the disturbance estimate from the ESO state "
+    "(docs/reading-of-the-paper.md#theta-hat)",
+    "metrics_integration": "how IAE, ISE and RMSE are integrated "
+    "(docs/reading-of-the-paper.md#metrics)",
 }
 
 
@@ -74,7 +80,7 @@ def _fmt(v, digits=4) -> str:
 
 
 def claim_checks(results: Results, main: str | None = None) -> list[Check]:
-    """The paper's claims (READING.md item 12) checked against ``results``."""
+    """The paper's claims (docs/reading-of-the-paper.md#claims) checked against ``results``."""
     mt = results.metrics
     names = results.schemes
     div = results.diverged()
@@ -394,7 +400,7 @@ def build_report(results: Results, scheme: str | None = None, dpi: int = 100) ->
     parts += [
         "<h2 id='choices-section'>Modelling choices</h2>",
         "<p class='small'>Every point where the paper is unclear is a named choice "
-        "(see READING.md); these are the values this run used.</p>",
+        "(see docs/reading-of-the-paper.md); these are the values this run used.</p>",
         _choices_html(scen.get("choices") or {}),
     ]
     if prov.get("scenario_toml"):

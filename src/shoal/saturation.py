@@ -10,7 +10,7 @@ is odd, strictly increasing, C1 and bounded, |s| < p; its derivative is 1 in
 the band and (1 + ((|e| - w) / (p - w))^2)^(-3/2) outside. The controller uses
 it in place of its error terms; :class:`SaturationKind` also offers the
 identity (no saturation) and a plain clip at p, for the baseline readings of
-READING.md item 7. The actuator clip of Eq. 38 is applied by the plant.
+docs/reading-of-the-paper.md#baselines. The actuator clip of Eq. 38 is applied by the plant.
 """
 
 from __future__ import annotations

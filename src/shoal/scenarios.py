@@ -4,7 +4,7 @@ A :class:`Scenario` is everything one experiment needs; :meth:`Scenario.runs`
 turns it into one :class:`~shoal.simulation.Run` per scheme, and
 :func:`run_scenario` simulates them in one batch. :func:`paper_scenario` is
 Fu et al. 2021, Section 4 (Eq. 31-41), with every choice the paper leaves open
-a named argument (READING.md items 2-11).
+a named argument (docs/reading-of-the-paper.md).
 """
 
 from __future__ import annotations
@@ -38,13 +38,17 @@ __all__ = [
 ]
 
 PAPER_TAU_MAX = (10.0, 10.0, 5.0)
-"""Default actuator limits (N, N, N m). The paper's Table 2 is lost (READING.md
-item 10); with these the SC-ESO run is clipped only briefly, like the paper's
-figures; (2, 2, 1.5) and (5, 5, 2.5) lose vessels 2 and 3 (see the README)."""
+"""Default actuator limits (N, N, N m). The paper's Table 2 is lost
+(docs/reading-of-the-paper.md#actuator-limits); with these the SC-ESO run is clipped only
+briefly, like the paper's figures; (2, 2, 1.5) and (5, 5, 2.5) lose vessels 2 and 3
+(see the README)."""
 
 
 class BaselineReading(enum.StrEnum):
-    """How the paper's undefined baselines ESO, HGO and none are built (READING.md item 7)."""
+    """How the paper's undefined baselines ESO, HGO and none are built.
+
+    See docs/reading-of-the-paper.md#baselines.
+    """
 
     LITERAL = "literal"
     """S = identity in the baselines: the law of Eq. 17 without saturation constraint."""
@@ -66,7 +70,10 @@ class EsoGains(enum.StrEnum):
     """Which ESO gains the paper scenario uses."""
 
     BANDWIDTH = "bandwidth"
-    """lambda = delta^(1-beta) (3 w0, 3 w0^2, w0^3), w0 = 3 rad/s (READING.md item 5)."""
+    """lambda = delta^(1-beta) (3 w0, 3 w0^2, w0^3), w0 = 3 rad/s.
+
+    See docs/reading-of-the-paper.md#eso-gains.
+    """
     PRINTED = "printed"
     """(0.9, 3, 8.9) as printed in Eq. 40: not Hurwitz, the closed loop diverges."""
 
@@ -174,7 +181,7 @@ def paper_schemes(
     """The paper's four schemes: SC-ESO, ESO, HGO and without observer.
 
     SC-ESO always uses the SC function; the three baselines use the
-    saturation of ``baseline`` (READING.md item 7).
+    saturation of ``baseline`` (docs/reading-of-the-paper.md#baselines).
     """
     eso = eso or ESO.bandwidth()
     base = controller or Backstepping()
@@ -206,7 +213,8 @@ def paper_scenario(
     ESO beta = 0.5, delta = 0.1; 100 pi s.
 
     Args:
-        baseline: how the ESO, HGO and none baselines are built (READING.md item 7).
+        baseline: how the ESO, HGO and none baselines are built
+            (docs/reading-of-the-paper.md#baselines).
         eso_gains: ``"bandwidth"`` (default), ``"printed"`` (0.9, 3, 8.9; diverges)
             or three explicit gains.
         eso_bandwidth: w0 (rad/s) of the bandwidth gains.

@@ -11,7 +11,7 @@ observer and the controller is (Eq. 3)::
 
     Mbar(psi) eta_ddot + Cbar(psi, eta_dot) eta_dot + theta = R(psi) tau
 
-with Mbar = R M R^T. The paper's Cbar is ambiguous (READING.md item 3); both
+with Mbar = R M R^T. The paper's Cbar is ambiguous (docs/reading-of-the-paper.md#cbar); both
 readings are offered, selected by :class:`CbarReading`:
 
 * ``KINEMATIC`` (default): Cbar(psi, x) = -R M S(x_3) R^T, the rotation term
