@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 
@@ -59,10 +60,37 @@ def test_report_of_a_diverged_run_says_so(tmp_path):
     assert 'id="diverged"' in html and "diverged at t =" in html
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed (apt-get "
-                    "install chromium); .ci/run installs it")  # fmt: skip
-def test_report_renders_in_chromium(report_file, tmp_path):
-    playwright = pytest.importorskip("playwright.sync_api")
+def browser_required() -> bool:
+    """True where the browser test must run: CI=true (or 1) or SHOAL_REQUIRE_BROWSER=1."""
+    ci = os.environ.get("CI", "").strip().lower() in ("1", "true", "yes")
+    return ci or os.environ.get("SHOAL_REQUIRE_BROWSER", "").strip() == "1"
+
+
+def browser_api():
+    """playwright.sync_api, with Debian's chromium on PATH.
+
+    Without either, the browser test is skipped where no browser is required, and fails,
+    saying how to install them, where one is (CI, ./scripts/test.sh).
+    """
+    missing = []
+    if CHROMIUM is None:
+        missing.append("Debian's chromium is not on PATH (apt-get install chromium)")
+    try:
+        import playwright.sync_api as api
+    except ImportError:
+        missing.append("playwright is not installed (pip install -e '.[test]')")
+    if missing:
+        why = "; ".join(missing) + "; ./scripts/test.sh installs both"
+        if browser_required():
+            pytest.fail(f"the browser test is required (CI or SHOAL_REQUIRE_BROWSER=1): {why}")
+        pytest.skip(why)
+    return api
+
+
+def test_report_renders_in_chromium(request, tmp_path):
+    playwright = browser_api()
+    # the paper run only once the browser is known to be there
+    report_file = request.getfixturevalue("report_file")
     with playwright.sync_playwright() as p:
         browser = p.chromium.launch(
             executable_path=CHROMIUM,
