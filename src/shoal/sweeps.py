@@ -2219,39 +2219,19 @@ def load_results(folder: str | Path):
     return df
 
 
-def summarize(df, metrics: Sequence[str], by: Sequence[str] = ()):
-    """Per scheme (and ``by`` columns) and metric: n, mean, std, median, p5, p95, divergence.
+def summarize(
+    df,
+    metrics: Sequence[str],
+    by: Sequence[str] = (),
+    *,
+    grid: Sequence[str] | None = None,
+    pool: bool = False,
+):
+    """Per scheme, grid point (and ``by`` columns) and metric: n, mean, std, quantiles, counts.
 
-    Statistics are over the rows (runs x vessels) with a finite value; the
-    divergence rate is the share of runs that diverged.
+    Diverged runs and lost vessels are left out of the statistics and counted;
+    ``pool=True`` pools every grid point. See :func:`shoal.sweep_summary.summarize`.
     """
-    import pandas as pd
+    from .sweep_summary import summarize as _summarize
 
-    keys = ["scheme", *by]
-    rows = []
-    order = list(dict.fromkeys(df["scheme"]))
-    for group, sub in df.groupby(keys, sort=False):
-        group = group if isinstance(group, tuple) else (group,)
-        runs = sub.drop_duplicates("run")
-        rate = float(runs["diverged"].mean()) if len(runs) else math.nan
-        for m in metrics:
-            x = sub[m].to_numpy(dtype=float)
-            x = x[np.isfinite(x)]
-            row = dict(zip(keys, group, strict=True))
-            row.update(
-                metric=m,
-                n=int(x.size),
-                mean=float(x.mean()) if x.size else math.nan,
-                std=float(x.std(ddof=1)) if x.size > 1 else math.nan,
-                median=float(np.median(x)) if x.size else math.nan,
-                p5=float(np.percentile(x, 5)) if x.size else math.nan,
-                p95=float(np.percentile(x, 95)) if x.size else math.nan,
-                runs=int(len(runs)),
-                divergence_rate=rate,
-            )
-            rows.append(row)
-    out = pd.DataFrame(rows)
-    if len(out):
-        out["_order"] = out["scheme"].map({s: i for i, s in enumerate(order)})
-        out = out.sort_values(["_order", *by], kind="stable").drop(columns="_order")
-    return out.reset_index(drop=True)
+    return _summarize(df, metrics, by, grid=grid, pool=pool)
