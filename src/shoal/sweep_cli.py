@@ -233,6 +233,10 @@ def _print_plan(sw) -> None:
     )
 
 
+MAX_TABLE_ROWS = 60
+"""Rows of the printed summary table; summary.csv holds them all."""
+
+
 def summarize(
     results: Annotated[Path, typer.Argument(help="A sweep's results folder.", show_default=False)],
     output: Annotated[
@@ -246,9 +250,27 @@ def summarize(
         list[str] | None,
         typer.Option(help="Also group by this column (repeat), e.g. vessel or a parameter."),
     ] = None,
+    pool: Annotated[
+        bool,
+        typer.Option(
+            "--pool", help="Pool every grid point: statistics per scheme (and --by) only."
+        ),
+    ] = False,
+    heatmap: Annotated[
+        str | None,
+        typer.Option(help="Draw the heatmaps over these two grid parameters: A,B."),
+    ] = None,
+    at: Annotated[
+        list[str] | None,
+        typer.Option(help="Draw the figures at this value of a grid parameter: C=VALUE (repeat)."),
+    ] = None,
     figures: Annotated[bool, typer.Option(help="Write the PNG figures.")] = True,
 ) -> None:
-    """Statistics per scheme and metric (CSV too), box plots and heatmaps of a sweep."""
+    """Statistics per scheme, grid point and metric (CSV too), box plots, heatmaps, line plots.
+
+    Diverged runs and lost vessels are left out of the statistics and counted.
+    """
+    from .sweep_summary import SummaryChoiceError, format_value, parse_at
     from .sweeps import SweepResultsError, load_results, read_manifest
     from .sweeps import summarize as summarize_frame
 
@@ -270,6 +292,14 @@ def summarize(
             highlight=False,
         )
         raise typer.Exit(2)
+    grid = [g for g in manifest.get("grid", []) if g in df.columns]
+    from .sweep_plots import plan_figures
+
+    try:  # before anything is written: a bad --heatmap or --at is bad input
+        plan = plan_figures(df, manifest, heatmap, parse_at(at, grid, df))
+    except SummaryChoiceError as exc:
+        console.print(f"[red]bad input:[/red] {plain(exc)}", highlight=False)
+        raise typer.Exit(2) from None
     if not chosen:
         chosen = kept if len(kept) <= 6 else [m for m in DEFAULT_FIGURE_METRICS if m in kept]
         chosen = chosen or kept[:6]
@@ -279,33 +309,64 @@ def summarize(
             f"[yellow]incomplete[/yellow]: {n_runs} of {n_total} runs; statistics of the "
             "runs done so far"
         )
-    stats = summarize_frame(df, kept, by or ())
+    stats = summarize_frame(df, kept, by or (), grid=grid, pool=pool)
     out = output or Path(results) / "_summary"
     out.mkdir(parents=True, exist_ok=True)
     stats.to_csv(out / "summary.csv", index=False)
 
+    keys = [c for c in stats.columns[: list(stats.columns).index("metric")] if c != "scheme"]
+    per = "scheme" + "".join(f", {k}" for k in keys)
     table = Table(
-        title=f"{plain(manifest.get('name'))}: {df['run'].nunique():,} runs, rows = runs x vessels"
+        title=f"{plain(manifest.get('name'))}: {n_runs:,} runs; statistics per {plain(per)} "
+        "over samples x vessels, diverged runs and lost vessels left out"
     )
-    cols = ["scheme", *(by or []), "metric", "n", "mean", "std", "median", "p5", "p95", "diverged"]
+    cols = ["scheme", *keys, "metric", "n", "mean", "std", "median", "p5", "p95", "diverged",
+            "lost"]  # fmt: skip
     for c in cols:
-        table.add_column(
-            plain(c), justify="left" if c in ("scheme", "metric", *(by or [])) else "right"
-        )
+        table.add_column(plain(c), justify="left" if c in ("scheme", "metric", *keys) else "right")
     shown = stats[stats["metric"].isin(chosen)]
-    for _, r in shown.iterrows():
+    has_lost = "lost" in df.columns
+    for _, r in shown.head(MAX_TABLE_ROWS).iterrows():
+        lost = f"{int(r['n_lost'])} ({100 * r['lost_rate']:.1f}%)" if has_lost else "n/a"
         table.add_row(
-            plain(r["scheme"]), *[plain(r[b]) for b in by or []], plain(r["metric"]), str(r["n"]),
-            *[_fmt(r[k]) for k in ("mean", "std", "median", "p5", "p95")],
-            f"{100 * r['divergence_rate']:.1f}%",
+            plain(r["scheme"]), *[plain(format_value(r[k])) for k in keys], plain(r["metric"]),
+            str(r["n"]), *[format_value(r[k]) for k in ("mean", "std", "median", "p5", "p95")],
+            f"{r['n_diverged']}/{r['runs']} ({100 * r['divergence_rate']:.1f}%)", lost,
         )  # fmt: skip
     console.print(table)
+    if len(shown) > MAX_TABLE_ROWS:
+        console.print(f"... {len(shown) - MAX_TABLE_ROWS:,} more rows in summary.csv")
+    _print_totals(df, has_lost)
     console.print(f"all {len(kept)} metrics in [bold]{plain(out / 'summary.csv')}[/bold]")
     if figures:
         from .sweep_plots import write_figures
 
-        for path in write_figures(df, manifest, out, chosen):
+        if plan.note:
+            console.print(f"[yellow]{plain(plan.note)}[/yellow]", highlight=False)
+        for path in write_figures(df, manifest, out, chosen, plan):
             console.print(f"figure: {plain(path)}")
+
+
+def _print_totals(df, has_lost: bool) -> None:
+    """Diverged runs and lost vessels per scheme, over all the results."""
+    div = df.drop_duplicates("run").groupby("scheme", sort=False)["diverged"].agg(["sum", "count"])
+    console.print(
+        "diverged runs: "
+        + ", ".join(f"{plain(s)} {int(r['sum'])}/{int(r['count'])}" for s, r in div.iterrows()),
+        highlight=False,
+    )
+    if not has_lost:
+        console.print("lost: n/a (these results have no lost column)")
+        return
+    from .sweep_summary import lost_mask
+
+    kept = df[~df["diverged"].astype(bool)]
+    lost = lost_mask(kept).groupby(kept["scheme"], sort=False).agg(["sum", "count"])
+    console.print(
+        "lost vessels (runs that did not diverge): "
+        + ", ".join(f"{plain(s)} {int(r['sum'])}/{int(r['count'])}" for s, r in lost.iterrows()),
+        highlight=False,
+    )
 
 
 def register(app: typer.Typer) -> None:
