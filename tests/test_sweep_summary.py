@@ -276,6 +276,11 @@ def test_summarize_command_formats_values_and_draws_lines(at_home):
     assert res.exit_code == 0, res.output
     rows = [line for line in res.output.splitlines() if line.startswith("│")]
     assert len(rows) == 2 and "2.5" not in "".join(rows)
+    res = runner.invoke(app, ["summarize", "out", "--pool", "--by", "eso.bandwidth"])
+    assert res.exit_code == 0, res.output
+    rows = [[c.strip() for c in line.split("│")[1:4]] for line in res.output.splitlines()
+            if line.startswith("│")]  # fmt: skip
+    assert rows[2:] == [["SC-ESO", "3.15", "iae_y"], ["SC-ESO", "3.15", "iae_x"]]
     res = runner.invoke(app, ["summarize", "out", "--heatmap", "eso.bandwidth,vessel"])
     assert res.exit_code == 2 and "vessel is not a grid parameter" in res.output
     res = runner.invoke(app, ["summarize", "out", "--at", "eso.bandwidth=3", "--no-figures"])

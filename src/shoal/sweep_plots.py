@@ -338,6 +338,8 @@ def _line_figure(df, x, metric, schemes, at) -> Figure:
         shown.append(med)
     if not numeric:
         ax.set_xticks(np.arange(len(xs)), _ticks(xs), fontsize=8)
+    elif _log_wanted(np.asarray(xs, dtype=float)):  # a log-spaced grid (e.g. gains 1-1000)
+        ax.set_xscale("log")
     vals = stats[["p5", "p95"]].to_numpy(float).ravel()
     if _log_wanted(vals):
         ax.set_yscale("log")
