@@ -285,3 +285,16 @@ def test_summarize_command_formats_values_and_draws_lines(at_home):
     assert res.exit_code == 2 and "vessel is not a grid parameter" in res.output
     res = runner.invoke(app, ["summarize", "out", "--at", "eso.bandwidth=3", "--no-figures"])
     assert res.exit_code == 2 and "eso.bandwidth takes 2.5, 3.15" in res.output
+    # --output: a folder of the user's is never written into, and a rerun replaces
+    # only its own summary (a figure it no longer draws goes, the folder is whole)
+    mine = at_home / "mine"
+    mine.mkdir()
+    (mine / "summary.csv").write_text("the user's own\n")
+    res = runner.invoke(app, ["summarize", "out", "--output", "mine"])
+    assert res.exit_code == 2 and "not written by shoal" in " ".join(res.output.split())
+    assert (mine / "summary.csv").read_text() == "the user's own\n"
+    assert sorted(p.name for p in mine.iterdir()) == ["summary.csv"]
+    res = runner.invoke(app, ["summarize", "out", "--no-figures"])
+    assert res.exit_code == 0, res.output
+    assert not list((at_home / "out" / "_summary").glob("*.png"))
+    assert sorted(p.name for p in at_home.iterdir() if p.name.startswith(".")) == [".cache"]

@@ -68,12 +68,13 @@ MARKER = ".shoal-folder.json"
 
 _MARKER_TMP = ".tmp-"  # MARKER + this + pid-random: a marker being written
 
-KINDS = ("results", "sweep", "figures", "animation")
+KINDS = ("results", "sweep", "figures", "animation", "summary")
 _KIND_TEXT = {
     "results": "`shoal run` results",
     "sweep": "`shoal sweep` results",
     "figures": "`shoal plot` figures",
     "animation": "`shoal animate` output",
+    "summary": "`shoal summarize` output",
 }
 
 # Pseudo-filesystems: writing results there is never what the user meant.

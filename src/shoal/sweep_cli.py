@@ -14,7 +14,13 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
-from .safety import Interrupted, deferred_signals
+from .safety import (
+    Interrupted,
+    OutputTargetError,
+    atomic_folder,
+    check_output_target,
+    deferred_signals,
+)
 from .usertext import console as _console
 from .usertext import plain
 
@@ -274,6 +280,12 @@ def summarize(
     from .sweeps import SweepResultsError, load_results, read_manifest
     from .sweeps import summarize as summarize_frame
 
+    out = output or Path(results) / "_summary"
+    try:  # before reading anything: shoal never replaces what it did not write
+        check_output_target(out, "summary")
+    except OutputTargetError as exc:
+        console.print(f"[red]bad output folder:[/red] {plain(exc)}", highlight=False)
+        raise typer.Exit(2) from None
     try:
         manifest = read_manifest(results)
         df = load_results(results)
@@ -310,9 +322,6 @@ def summarize(
             "runs done so far"
         )
     stats = summarize_frame(df, kept, by or (), grid=grid, pool=pool)
-    out = output or Path(results) / "_summary"
-    out.mkdir(parents=True, exist_ok=True)
-    stats.to_csv(out / "summary.csv", index=False)
 
     keys = [c for c in stats.columns[: list(stats.columns).index("metric")] if c != "scheme"]
     per = "scheme" + "".join(f", {k}" for k in keys)
@@ -337,14 +346,24 @@ def summarize(
     if len(shown) > MAX_TABLE_ROWS:
         console.print(f"... {len(shown) - MAX_TABLE_ROWS:,} more rows in summary.csv")
     _print_totals(df, has_lost)
-    console.print(f"all {len(kept)} metrics in [bold]{plain(out / 'summary.csv')}[/bold]")
-    if figures:
-        from .sweep_plots import write_figures
+    if figures and plan.note:
+        console.print(f"[yellow]{plain(plan.note)}[/yellow]", highlight=False)
+    # The CSV and the figures are one folder, put in place whole (replacing only a
+    # folder shoal summarize wrote).
+    try:
+        with atomic_folder(out, "summary", "shoal summarize") as tmp:
+            stats.to_csv(tmp / "summary.csv", index=False)
+            written = []
+            if figures:
+                from .sweep_plots import write_figures
 
-        if plan.note:
-            console.print(f"[yellow]{plain(plan.note)}[/yellow]", highlight=False)
-        for path in write_figures(df, manifest, out, chosen, plan):
-            console.print(f"figure: {plain(path)}")
+                written = write_figures(df, manifest, tmp, chosen, plan)
+    except OutputTargetError as exc:
+        console.print(f"[red]bad output folder:[/red] {plain(exc)}", highlight=False)
+        raise typer.Exit(2) from None
+    console.print(f"all {len(kept)} metrics in [bold]{plain(out / 'summary.csv')}[/bold]")
+    for path in written:
+        console.print(f"figure: {plain(out / Path(path).relative_to(tmp))}")
 
 
 def _print_totals(df, has_lost: bool) -> None:
