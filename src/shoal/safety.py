@@ -61,6 +61,7 @@ __all__ = [
     "install_signal_handlers",
     "deferred_signals",
     "written_paths",
+    "unaccounted",
 ]
 
 MARKER = ".shoal-folder.json"
@@ -123,13 +124,19 @@ def legacy_results(folder: str | os.PathLike) -> bool:
     return isinstance(prov, dict) and prov.get("command") == "shoal run"
 
 
-def write_marker(folder: str | os.PathLike, kind: str, command: str) -> Path:
-    """Write shoal's marker into ``folder`` (which must exist)."""
+def write_marker(
+    folder: str | os.PathLike, kind: str, command: str, *, files: list[str] | None = None
+) -> Path:
+    """Write shoal's marker into ``folder`` (which must exist).
+
+    ``files``: the paths (relative, ``/``-separated) of the files shoal put in
+    the folder; recorded so that a later replace can tell them from files the
+    user added (:func:`unaccounted`).
+    """
     from . import __version__
 
     if kind not in KINDS:  # pragma: no cover (a programming error)
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
-    path = Path(folder) / MARKER
     record = {
         "written_by": "shoal",
         "kind": kind,
@@ -138,6 +145,13 @@ def write_marker(folder: str | os.PathLike, kind: str, command: str) -> Path:
         "pid": os.getpid(),
         "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
+    if files is not None:
+        record["files"] = sorted(files)
+    return _write_record(Path(folder), record)
+
+
+def _write_record(folder: Path, record: dict) -> Path:
+    path = folder / MARKER
     # Whole or not at all: a kill mid-write must not leave a folder with a torn
     # marker (which no later run would then touch); a stray temporary marker is
     # ignored by check_output_target.
@@ -152,6 +166,86 @@ def write_marker(folder: str | os.PathLike, kind: str, command: str) -> Path:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
     return path
+
+
+def _inventory(folder: Path) -> list[str]:
+    """Every file under ``folder`` (relative, ``/``-separated), its own marker excepted."""
+    out = []
+    for dirpath, _dirs, names in os.walk(folder):
+        for name in names:
+            rel = Path(dirpath, name).relative_to(folder).as_posix()
+            if rel != MARKER:
+                out.append(rel)
+    return out
+
+
+def _transient(name: str) -> bool:
+    """A name shoal uses only while it writes: a lock, a partial or set-aside sibling."""
+    return name.startswith(".") and (
+        name.endswith(".lock") or ".partial-" in name or ".old-" in name or _MARKER_TMP in name
+    )
+
+
+def unaccounted(folder: str | os.PathLike, limit: int = 5) -> list[str]:
+    """Entries of a shoal folder that shoal did not write (at most ``limit``, for messages).
+
+    A folder's marker lists the files shoal put in it; a subfolder with its own
+    marker (``figures/``) answers for itself. A marker without that list (an
+    older shoal's, or a sweep folder's) vouches for everything, as before.
+    """
+    folder = Path(folder)
+    marker = read_marker(folder)
+    if marker is None or not isinstance(marker.get("files"), list):
+        return []
+    listed = set(map(str, marker["files"]))
+    extra: list[str] = []
+
+    def walk(d: Path, prefix: str) -> None:
+        try:
+            entries = sorted(os.scandir(d), key=lambda e: e.name)
+        except OSError:
+            extra.append(prefix or ".")
+            return
+        for e in entries:
+            if len(extra) >= limit:
+                return
+            rel = prefix + e.name
+            if rel == MARKER or _transient(e.name):
+                continue
+            if e.is_dir(follow_symlinks=False):
+                sub = Path(e.path)
+                # figures/ or an animation folder belongs to the folder it is in; a results
+                # or sweep folder inside is another experiment, never removed with this one
+                if (read_marker(sub) or {}).get("kind") in ("figures", "animation"):
+                    extra.extend(f"{rel}/{x}" for x in unaccounted(sub, limit - len(extra)))
+                elif any(f.startswith(rel + "/") for f in listed):
+                    walk(sub, rel + "/")
+                else:
+                    extra.append(rel + "/")
+            elif rel not in listed:
+                extra.append(rel)
+
+    walk(folder, "")
+    return extra[:limit]
+
+
+def _record_file(path: Path) -> None:
+    """Add ``path`` to the file list of the marker of its folder (if it keeps one)."""
+    marker = read_marker(path.parent)
+    if marker is None or not isinstance(marker.get("files"), list):
+        return
+    if path.name not in marker["files"]:
+        marker["files"] = sorted([*marker["files"], path.name])
+        _write_record(path.parent, marker)
+
+
+def _user_files_error(shown: str, extra: list[str], fix: str) -> OutputTargetError:
+    names = ", ".join(_show(x, 60) for x in extra)
+    return OutputTargetError(
+        f"output folder {shown}: holds what shoal did not write there ({names}: files you "
+        f"added, or another results folder); shoal never replaces what it did not write: "
+        f"move them out of it yourself, or {fix}"
+    )
 
 
 def _forbidden(target: Path) -> str | None:
@@ -264,6 +358,10 @@ def check_output_target(folder: str | os.PathLike, kind: str, *, option: str = "
                 f"{_KIND_TEXT.get(marker.get('kind'), 'other shoal output')}, not "
                 f"{_KIND_TEXT[kind]}; {fix}"
             )
+        else:
+            extra = unaccounted(target)
+            if extra:
+                raise _user_files_error(shown, extra, fix)
         if not os.access(target, os.W_OK | os.X_OK):
             raise OutputTargetError(f"output folder {shown}: not writable; {fix}")
     parent = _existing_ancestor(target)
@@ -549,6 +647,7 @@ def atomic_folder(
             try:
                 yield tmp
                 with deferred_signals():
+                    write_marker(tmp, kind, command, files=_inventory(tmp))
                     _swap_in(tmp, folder, kind, option)
             except BaseException:
                 with deferred_signals():
@@ -596,6 +695,9 @@ def _swap_in(tmp: Path, folder: Path, kind: str, option: str) -> None:
             ) from None
         tmp.rename(folder)
         return
+    extra = unaccounted(folder)
+    if extra:  # added during the run: refused now, the folder left as it is
+        raise _user_files_error(_show(folder), extra, fix)
     old = _sibling(folder, "old")
     folder.rename(old)
     try:
@@ -649,7 +751,10 @@ def check_output_file(
     if path.exists():
         if not path.is_file():
             raise OutputTargetError(f"output file {shown}: exists and is not a file; {fix}")
-        if not (is_shoal_folder(path.parent) or (is_ours is not None and is_ours(path))):
+        in_ours = is_shoal_folder(path.parent) and path.name not in unaccounted(
+            path.parent, limit=1 << 30
+        )
+        if not (in_ours or (is_ours is not None and is_ours(path))):
             raise OutputTargetError(
                 f"output file {shown}: exists and was not written by shoal; shoal never "
                 f"overwrites what it did not write: {fix}, or move that file away yourself"
@@ -687,6 +792,7 @@ def atomic_file(
         with deferred_signals():
             check_output_file(path, option=option, is_ours=is_ours)
             os.replace(tmp, path)
+            _record_file(path)
     except BaseException:
         with deferred_signals():
             with contextlib.suppress(FileNotFoundError):
