@@ -87,6 +87,8 @@ _TMP_RE = re.compile(r"^\.chunk-(\d{6,})\.(?P<client>\d+-[0-9a-f]+)\.tmp$")
 _MANIFEST_TMP_RE = re.compile(r"^\._sweep\.json\.(?P<client>\d+-[0-9a-f]+)\.tmp$")
 _REJECTED_RE = re.compile(r"^\.chunk-(\d{6,})\.rejected-[0-9a-f-]+$")
 _OLD_TMP_RE = re.compile(r"^\.(chunk-\d{6,}\.parquet|_sweep\.json)\.\d+\.[0-9a-f]+\.tmp$")
+# What `shoal summarize` writes into RESULTS/_summary (all that --overwrite removes there).
+_SUMMARY_RE = re.compile(r"^(summary\.csv|distributions\.png|heatmap-[\w.-]+\.png)$")
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -631,8 +633,6 @@ class SweepStore:
 
     def _clear(self, con: sqlite3.Connection) -> None:
         """Remove what shoal wrote here (inside the registering transaction)."""
-        import shutil
-
         listed = {r[0] for r in con.execute("SELECT idx FROM chunks")}
         for item in self.folder.iterdir():
             name = item.name
@@ -645,8 +645,13 @@ class SweepStore:
                 or _OLD_TMP_RE.match(name)
                 or _REJECTED_RE.match(name)
             )
-            if item.is_dir() and name == "_summary":
-                shutil.rmtree(item)
+            if item.is_dir() and not item.is_symlink() and name == "_summary":
+                # the summary's own files only: a file of the user's there is kept
+                for f in item.iterdir():
+                    if _SUMMARY_RE.match(f.name) and f.is_file() and not f.is_symlink():
+                        f.unlink()
+                with contextlib.suppress(OSError):
+                    item.rmdir()
             elif ours and item.is_file():
                 item.unlink()
         for table in ("meta", "chunks", "claims"):
