@@ -18,7 +18,11 @@ default filled in)::
     description = "free text"
     baseline = "literal"               # ESO/HGO/none baselines: literal, hard-clip, observer-only
     cbar = "kinematic"                 # Cbar reading: kinematic or full
-    schemes = ["SC-ESO", "ESO", "HGO", "none"]   # or tables {name, observer, saturation}
+    schemes = ["SC-ESO", "ESO", "HGO", "none"]   # or tables {name, observer, controller,
+                                       # saturation, eso, hgo, gains, sc}; an observer or
+                                       # controller may be a class: "./file.py:Class",
+                                       # "package.module:Class", an entry point's name, or
+                                       # { class = ..., ...keyword arguments } (shoal.plugins)
 
     [simulation]                       # dt, t_end (default: the path's duration),
     dt = 0.01                          # record_interval, formation_threshold, transient,
@@ -69,7 +73,6 @@ and user text echoed in a message is capped (:func:`clip_text`).
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import difflib
 import importlib.resources
 import json
@@ -83,6 +86,7 @@ from pathlib import Path as FilePath
 from typing import Annotated, Any, Literal
 
 from pydantic import (
+    AfterValidator,
     BaseModel,
     BeforeValidator,
     ConfigDict,
@@ -109,6 +113,7 @@ from .path import (
     Line,
 )
 from .path import Path as LeaderPath
+from .plugins import PluginError, absolute_ref, build, probe
 from .saturation import SaturationKind
 from .scenarios import BaselineReading, Scenario, Scheme, Vessel
 from .simulation import (
@@ -121,7 +126,13 @@ from .simulation import (
     run_cost,
     step_count,
 )
-from .vessel import PARAMETER_SETS, CbarReading, VesselParameters, mass_matrix_problem
+from .vessel import (
+    PARAMETER_SETS,
+    CbarReading,
+    VesselParameters,
+    mass_matrix_problem,
+    model_vector,
+)
 
 __all__ = [
     "ScenarioFileError",
@@ -519,17 +530,74 @@ class ScSpec(_Model):
     p: PosTriple = (0.6, 0.6, 0.6)
 
 
-class SchemeSpec(_Model):
-    """An observer-controller pair: observer eso/hgo/none; saturation sc/identity/clip/baseline.
+def _plugin_table(value: dict) -> dict:
+    """A table {class = "...", **kwargs}: ``class`` a string, every number bounded."""
+    if not isinstance(value.get("class"), str) or not value["class"].strip():
+        raise ValueError(
+            'a table here names a class: expected { class = "package.module:Class" or '
+            '"./file.py:Class", ...keyword arguments }'
+        )
+    if len(value["class"]) > 1000:
+        raise ValueError(f"class is {len(value['class'])} characters; expected at most 1000")
 
-    ``saturation = "baseline"`` takes the S of the file's ``baseline`` reading.
+    def check(v, at):
+        if isinstance(v, bool) or v is None:
+            return
+        if isinstance(v, int | float):
+            if not (math.isfinite(v) and abs(v) <= MAX_MAGNITUDE):
+                raise ValueError(
+                    f"{at} = {v!r}; expected a finite number at most {MAX_MAGNITUDE:g} in size"
+                )
+        elif isinstance(v, list | tuple):
+            for x in v:
+                check(x, at)
+        elif isinstance(v, Mapping):
+            for k, x in v.items():
+                check(x, f"{at}.{k}")
+
+    for key, v in value.items():
+        check(v, key)
+    return dict(value)
+
+
+def _plugin_ref(kind: str, builtins: tuple[str, ...]):
+    """A scheme's observer or controller: a name (built-in, installed, or a class) or a table."""
+    return _either(
+        ("~name", Annotated[str, Field(min_length=1, max_length=1000)]),
+        ("~table", Annotated[dict[str, Any], AfterValidator(_plugin_table)]),
+        test=_tag_str_or_table,
+        message=(
+            f"expected a built-in {kind} ({', '.join(map(repr, builtins))}), an installed "
+            f"plug-in's name, 'package.module:Class', './file.py:Class', or a table "
+            "{ class = ..., ...keyword arguments }"
+        ),
+    )
+
+
+class SchemeSpec(_Model):
+    """An observer-controller pair, each a built-in or a class of the user's (shoal.plugins).
+
+    ``observer``: 'eso', 'hgo', 'none', an installed plug-in's name (entry-point group
+    ``shoal.observers``), ``"package.module:Class"``, ``"./file.py:Class"`` (relative to
+    the scenario file), or a table ``{ class = ..., ...keyword arguments }``.
+    ``controller``: 'backstepping' (the default) or a class, in the same forms.
+    ``saturation`` (the backstepping law's S; ``"baseline"`` takes the S of the file's
+    ``baseline`` reading). The scheme's own gains, replacing the file's: ``eso``, ``hgo``
+    (for those observers), ``gains`` (kp, kq, k) and ``sc`` (w, p) for backstepping.
     """
 
     name: Annotated[str, Field(min_length=1, max_length=80)] = Field(
         description="the scheme's label"
     )
-    observer: Literal["eso", "hgo", "none"] = Field(description="'eso', 'hgo' or 'none'")
+    observer: _plugin_ref("observer", ("eso", "hgo", "none")) = Field(
+        description="'eso', 'hgo', 'none', a plug-in's name or a class"
+    )
+    controller: _plugin_ref("controller", ("backstepping",)) = "backstepping"
     saturation: Literal["sc", "identity", "clip", "baseline"] = "baseline"
+    eso: EsoSpec | None = None
+    hgo: HgoSpec | None = None
+    gains: ControllerSpec | None = None
+    sc: ScSpec | None = None
 
 
 SchemeRef = _either(
@@ -538,7 +606,7 @@ SchemeRef = _either(
     test=_tag_str_or_table,
     message=(
         "expected one of the paper's schemes ('SC-ESO', 'ESO', 'HGO', 'none') or a table "
-        "{name, observer, saturation}"
+        "{name, observer, controller, saturation, gains}"
     ),
 )
 
@@ -690,7 +758,12 @@ def read_spec(source: str | FilePath, *, text: str | None = None, overrides=None
     """
     data = _read_toml(source, text)
     for key, value in (overrides or {}).items():
-        _set_dotted(data, key, value)
+        try:
+            _set_dotted(data, key, value)
+        except ValueError as exc:
+            raise ScenarioFileError(str(source), [(key, str(exc))]) from None
+    if text is None:  # a file: its plug-in files are found from its folder, on any machine
+        _absolute_plugin_files(data, FilePath(source).resolve().parent)
     try:
         return ScenarioFile.model_validate(data)
     except ValidationError as exc:
@@ -723,6 +796,20 @@ def _read_toml(source, text) -> dict:
         raise ScenarioFileError(str(source), [("(toml)", f"not valid TOML: {exc}")]) from None
 
 
+def _absolute_plugin_files(data: dict, folder: FilePath) -> None:
+    """Make every scheme's "./file.py:Class" absolute (sweep workers resolve it elsewhere)."""
+    schemes = data.get("schemes")
+    for item in schemes if isinstance(schemes, list) else []:
+        if not isinstance(item, dict):
+            continue
+        for key in ("observer", "controller"):
+            ref = item.get(key)
+            if isinstance(ref, str):
+                item[key] = absolute_ref(ref, folder)
+            elif isinstance(ref, dict) and isinstance(ref.get("class"), str):
+                ref["class"] = absolute_ref(ref["class"], folder)
+
+
 def _set_dotted(data: dict, key: str, value) -> None:
     """Set ``a.b.c`` in nested dicts (None removes it); ``a.*.c`` sets it in every item of a."""
     head, _, rest = key.partition(".")
@@ -738,6 +825,29 @@ def _set_dotted(data: dict, key: str, value) -> None:
             if isinstance(item, dict):
                 _set_dotted(item, rest[2:], value)
         return
+    if isinstance(data.get(head), list):  # e.g. schemes.2.observer.w0: items count from 1
+        index, _, tail = rest.partition(".")
+        items = data[head]
+        if not (index.isdigit() and 1 <= int(index) <= len(items)):
+            raise ValueError(
+                f"{head} has {len(items)} items; expected an item number from 1 to "
+                f"{len(items)} or *, got {clip_text(repr(index))}"
+            )
+        if not tail:
+            items[int(index) - 1] = value
+            return
+        item = items[int(index) - 1]
+        if isinstance(item, str) and head == "schemes":
+            raise ValueError(
+                f"schemes.{index} is the paper scheme {clip_text(repr(item))}; write it as a "
+                "table {name, observer, ...} to set its values"
+            )
+        if not isinstance(item, dict):
+            raise ValueError(f"{head}.{index} is not a table")
+        _set_dotted(item, tail, value)
+        return
+    if isinstance(data.get(head), str) and head in ("observer", "controller"):
+        data[head] = {"class": data[head]}  # a class named alone, now with an argument
     if not isinstance(data.get(head), dict):
         if value is None:
             return
@@ -1038,11 +1148,68 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
         problems,
     )
 
+    nominal = next((v["nominal"] for v in vessels if v["nominal"] is not None), None)
+    built = _scheme_parts(spec, source, nominal, problems)
+
     if problems.items:
         raise ScenarioFileError(source, problems.items)
 
     # every value is checked by now; the dataclasses check again (see resolve)
-    return _build(spec, path, t_end, vessels)
+    return _build(spec, path, t_end, vessels, built)
+
+
+def _scheme_parts(spec: ScenarioFile, source: str, nominal, problems: _Problems) -> dict:
+    """The schemes' own classes, built and probed: {(scheme index, kind): instance}.
+
+    Also checks that a scheme's own gains belong to its observer and controller.
+    """
+    source_path = FilePath(source)
+    folder = source_path.resolve().parent if source_path.is_file() else FilePath.cwd()
+    model = model_vector(nominal, CbarReading[spec.cbar.upper()]) if nominal else None
+    built: dict = {}
+    for i, ref in enumerate(spec.schemes):
+        if isinstance(ref, str):
+            continue
+        at = f"schemes.{i + 1}"
+        observer = ref.observer if ref.observer in ("eso", "hgo", "none") else None
+        backstepping = ref.controller == "backstepping"
+        for key in ("eso", "hgo"):
+            if getattr(ref, key) is not None and observer != key:
+                problems.add(
+                    f"{at}.{key}",
+                    f"gains of the observer {key!r}, but this scheme's observer is "
+                    f"{clip_text(repr(ref.observer))}; expected {key} only with observer = "
+                    f"{key!r} (a class takes its values as keyword arguments)",
+                )
+        # (saturation = "baseline" is the default, which `shoal show` writes out)
+        for key in ("gains", "sc", "saturation"):
+            given = ref.saturation != "baseline" if key == "saturation" else getattr(ref, key)
+            if given is not None and given is not False and not backstepping:
+                problems.add(
+                    f"{at}.{key}",
+                    "applies to the backstepping controller only; this scheme's controller "
+                    "is a class (give its values as keyword arguments in its table)",
+                )
+        if ref.sc is not None and not all(w < p for w, p in zip(ref.sc.w, ref.sc.p, strict=True)):
+            problems.add(
+                f"{at}.sc.w",
+                f"must be below sc.p on every axis (0 < w < p); got w = {list(ref.sc.w)}, "
+                f"p = {list(ref.sc.p)}",
+            )
+        for kind, value in (("observer", ref.observer), ("controller", ref.controller)):
+            if (kind == "observer" and observer is not None) or (
+                kind == "controller" and backstepping
+            ):
+                continue
+            try:
+                instance = build(value, kind, folder)
+                if model is not None:
+                    probe(instance, kind, model)
+            except PluginError as exc:
+                problems.add(f"{at}.{kind}", str(exc))
+            else:
+                built[(i, kind)] = instance
+    return built
 
 
 def _eso(spec: EsoSpec) -> tuple[ESO, str]:
@@ -1067,7 +1234,20 @@ _SATURATION = {
 }
 
 
-def _build(spec: ScenarioFile, path: LeaderPath, t_end: float, vessels: list[dict]) -> Scenario:
+def _backstepping(gains: ControllerSpec, sc: ScSpec, saturation) -> Backstepping:
+    return Backstepping(
+        kp=tuple(gains.kp),
+        kq=tuple(gains.kq),
+        k=tuple(gains.k),
+        w=tuple(sc.w),
+        p=tuple(sc.p),
+        saturation=saturation,
+    )
+
+
+def _build(
+    spec: ScenarioFile, path: LeaderPath, t_end: float, vessels: list[dict], built: dict
+) -> Scenario:
     sim = spec.simulation
     options = SimulationOptions(
         dt=sim.dt,
@@ -1081,14 +1261,7 @@ def _build(spec: ScenarioFile, path: LeaderPath, t_end: float, vessels: list[dic
     baseline = BaselineReading(spec.baseline)
     eso, gains_label = _eso(spec.eso)
     hgo = HGO(spec.hgo.gain)
-    base = Backstepping(
-        kp=tuple(spec.controller.kp),
-        kq=tuple(spec.controller.kq),
-        k=tuple(spec.controller.k),
-        w=tuple(spec.sc.w),
-        p=tuple(spec.sc.p),
-    )
-    observers = {"eso": eso, "hgo": hgo, "none": None}
+    observers = {"eso": eso, "hgo": hgo, "none": NoObserver()}
     paper_defs = {
         "SC-ESO": ("eso", "sc"),
         "ESO": ("eso", "baseline"),
@@ -1096,14 +1269,29 @@ def _build(spec: ScenarioFile, path: LeaderPath, t_end: float, vessels: list[dic
         "none": ("none", "baseline"),
     }
     schemes = []
-    for ref in spec.schemes:
+    for i, ref in enumerate(spec.schemes):
         if isinstance(ref, str):
             name, (obs, sat) = ref, paper_defs[ref]
+            kind = baseline.saturation if sat == "baseline" else _SATURATION[sat]
+            controller = _backstepping(spec.controller, spec.sc, kind)
+            schemes.append(Scheme(name, observers[obs], controller))
+            continue
+        # a scheme's own gains replace the file's; its own classes were built in _resolve
+        if (i, "observer") in built:
+            observer = built[(i, "observer")]
+        elif ref.observer == "eso" and ref.eso is not None:
+            observer = _eso(ref.eso)[0]
+        elif ref.observer == "hgo" and ref.hgo is not None:
+            observer = HGO(ref.hgo.gain)
         else:
-            name, obs, sat = ref.name, ref.observer, ref.saturation
-        kind = baseline.saturation if sat == "baseline" else _SATURATION[sat]
-        observer = observers[obs] if obs != "none" else NoObserver()
-        schemes.append(Scheme(name, observer, dataclasses.replace(base, saturation=kind)))
+            observer = observers[ref.observer]
+        if (i, "controller") in built:
+            controller = built[(i, "controller")]
+        else:
+            sat = ref.saturation
+            kind = baseline.saturation if sat == "baseline" else _SATURATION[sat]
+            controller = _backstepping(ref.gains or spec.controller, ref.sc or spec.sc, kind)
+        schemes.append(Scheme(ref.name, observer, controller))
     fleet = [Vessel(**v) for v in vessels]
     tau = [list(v.tau_max) for v in fleet]
     scale = _plant_scales(spec)
