@@ -466,6 +466,14 @@ def disturbance_table(model: DisturbanceModel) -> dict:
 _NAMED_DISTURBANCES = {"paper": PAPER_DISTURBANCE, "none": NO_DISTURBANCE}
 
 
+def _scheme_value_path(path: str) -> bool:
+    """A value inside one scheme (a plug-in's argument, its own gains), not the scheme list."""
+    return (
+        re.fullmatch(r"schemes\.(\d+|\*)\.(observer|controller|eso|hgo|gains|sc)\..+", path)
+        is not None
+    )
+
+
 class _Tree:
     """The scenario data of a sweep's base, with the expansions that paths need."""
 
@@ -501,6 +509,8 @@ class _Tree:
             return child
         if isinstance(child, str):
             key = trail[-1] if trail else ""
+            if len(trail) == 3 and trail[0] == "schemes" and key in ("observer", "controller"):
+                return {"class": child}  # a class named alone: its arguments go in a table
             if key == "disturbance" and child in _NAMED_DISTURBANCES:
                 return disturbance_table(_NAMED_DISTURBANCES[child])
             if key in ("parameters", "plant") and child in PARAMETER_SETS:
@@ -1172,7 +1182,7 @@ def load_sweep(
         if not re.match(_PATH_RE, key):
             problems.append((where, "expected a dotted path such as simulation.t_end"))
             continue
-        if key.split(".")[0] in ("schemes", "name"):
+        if key.split(".")[0] in ("schemes", "name") and not _scheme_value_path(key):
             problems.append((where, f"{key} is not a value to set here; use the sweep's schemes"))
             continue
         try:
@@ -1196,11 +1206,12 @@ def load_sweep(
     params: list[Parameter] = []
     for i, ps in enumerate(spec.parameters):
         at = f"parameters.{i + 1}"
-        if ps.path.split(".")[0] in ("schemes", "name"):
+        if ps.path.split(".")[0] in ("schemes", "name") and not _scheme_value_path(ps.path):
             problems.append(
                 (
                     f"{at}.path",
-                    f"{ps.path} cannot be varied; list the schemes in the sweep's schemes",
+                    f"{ps.path} cannot be varied; list the schemes in the sweep's schemes (a "
+                    "scheme's own values can: schemes.N.observer.ARGUMENT, schemes.N.gains.kp)",
                 )
             )
             continue
