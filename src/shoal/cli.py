@@ -62,8 +62,27 @@ def _floats(text: str, n: int, name: str) -> tuple[float, ...]:
     return values
 
 
+def _version(value: bool) -> None:
+    if value:
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            number = version("shoal")
+        except PackageNotFoundError:
+            number = "unknown (not installed)"
+        console.print(f"shoal {number}")
+        raise typer.Exit(EXIT_OK)
+
+
 @app.callback()
-def main() -> None:
+def main(
+    show_version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_version, is_eager=True, help="Print shoal's version and exit."
+        ),
+    ] = False,
+) -> None:
     """shoal: simulate, compare and tune formation controllers for fleets of USVs."""
 
 
@@ -72,7 +91,20 @@ def _bad_input(message: str) -> typer.Exit:
     return typer.Exit(EXIT_BAD_INPUT)
 
 
-def _load_spec(file: str | None, overrides: dict | None = None):
+def _scheme_subset(spec, names: list[str], path):
+    """``spec`` with only the schemes ``names`` (in that order); exit 2 for unknown names."""
+    known = [ref if isinstance(ref, str) else ref.name for ref in spec.schemes]
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise _bad_input(
+            f"--schemes: {path}: no scheme {', '.join(map(_echo, unknown))}; expected names "
+            f"from: {', '.join(known)}"
+        )
+    chosen = [spec.schemes[known.index(n)] for n in dict.fromkeys(names)]
+    return spec.model_copy(update={"schemes": chosen})
+
+
+def _load_spec(file: str | None, overrides: dict | None = None, schemes: list[str] | None = None):
     """(spec, scenario, path) of a scenario file or bundled name; exit 2 on bad input."""
     from .scenario_files import ScenarioFileError, find_scenario, read_spec, resolve
 
@@ -81,6 +113,8 @@ def _load_spec(file: str | None, overrides: dict | None = None):
         if file is not None:
             _say_which_scenario(file, path)
         spec = read_spec(path, overrides=overrides)
+        if schemes:
+            spec = _scheme_subset(spec, schemes, path)
         scenario = resolve(spec, str(path))
     except ScenarioFileError as exc:
         console.print(f"[red]bad input:[/red] {plain(str(exc))}")
@@ -230,6 +264,18 @@ def run(
     threads: Annotated[int | None, typer.Option(help="Worker threads (default all).")] = None,
     plot: Annotated[bool, typer.Option(help="Also write the figures (shoal plot).")] = False,
     report: Annotated[bool, typer.Option(help="Also write report.html (shoal report).")] = False,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--set",
+            help="Set a value of the file by its dotted path, e.g. --set simulation.t_end=60 or "
+            "--set schemes.2.observer.w0=4 (TOML values; repeatable; after the other options).",
+        ),
+    ] = None,
+    schemes: Annotated[
+        str | None,
+        typer.Option(help="Run only these schemes, by name, comma-separated: 'SC-ESO,HGO'."),
+    ] = None,
 ) -> None:
     """Run a scenario file: every scheme, metrics, Table 3 and claim checks, a results folder.
 
@@ -239,6 +285,7 @@ def run(
     from dataclasses import replace
 
     from .safety import OutputTargetError, check_output_target, folder_lock
+    from .sweep_cli import _parse_set
 
     t_load = time.perf_counter()
     overrides = {}
@@ -268,9 +315,15 @@ def run(
                 overrides[f"simulation.{key}"] = value
         if threads is not None and threads < 1:
             raise typer.BadParameter(f"--threads must be >= 1, got {threads}")
+        overrides.update(_parse_set(set_))
+        names = [n.strip() for n in schemes.split(",")] if schemes is not None else None
+        if names is not None and not all(names):
+            raise typer.BadParameter(
+                f"--schemes expects names separated by commas, got {_echo(schemes)}"
+            )
     except typer.BadParameter as exc:
         raise _bad_input(str(exc)) from None
-    spec, scenario, path = _load_spec(file, overrides)
+    spec, scenario, path = _load_spec(file, overrides, names)
     options = replace(scenario.options, threads=threads)
     scenario = replace(scenario, options=options)
     t_load = time.perf_counter() - t_load
