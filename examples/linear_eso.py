@@ -37,6 +37,10 @@ Initial state: z1(0) = eta(0), z2(0) = z3(0) = 0, as shoal's ESO.
 In its linear zone (|e1| < delta) shoal's ESO is exactly this observer with
 L_i = lambda_i / delta_i^(1 - beta); tests/test_plugin.py checks that.
 
+From a scenario file (relative to the file's folder; ``custom_schemes.toml`` does this)::
+
+    observer = { class = "./linear_eso.py:LinearESO", w0 = 4.0 }
+
 Run it::
 
     python examples/linear_eso.py [FOLDER]      # default ./shoal-results/linear-eso
@@ -117,6 +121,7 @@ class LinearESO(shoal.Observer):
 
     w0: float = 3.0
     name: str = "LESO"
+    n_parameters = 3
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "w0", float(self.w0))
