@@ -558,3 +558,21 @@ def test_a_file_plugin_leaves_no_cache_entry_another_import_trips_on(tmp_path):
             timeout=300,
         )  # fmt: skip
         assert done.returncode == 0, done.stderr[-2000:]
+
+
+def test_a_sweeps_own_schemes_find_plugin_files_from_the_sweep_file(tmp_path):
+    _copy_examples(tmp_path / "sw")
+    _scenario(tmp_path / "s", '[[schemes]]\nname = "E"\nobserver = "eso"\n')
+    sweep = tmp_path / "sw" / "sweep.toml"
+    sweep.write_text(
+        'name = "own"\nscenario = "../s/plug.toml"\n'
+        'schemes = [{ name = "L", observer = { class = "./linear_eso.py:LinearESO", w0 = 2.0 } }]\n'
+        '[[parameters]]\npath = "schemes.1.observer.w0"\nvalues = [2.0, 4.0]\n'
+    )
+    sw = load_sweep(sweep)
+    assert list(sw.scheme_names) == ["L"]
+    # the file is absolute in the data that chunks carry to workers
+    assert sw.case_data(0)["schemes"][0]["observer"]["class"].startswith(str(tmp_path))
+    for case, w0 in enumerate((2.0, 4.0)):
+        observer = sw.scenario(case).schemes[0].observer
+        assert type(observer).__name__ == "LinearESO" and observer.w0 == w0

@@ -106,6 +106,7 @@ from .scenario_files import (
     MAX_MAGNITUDE,
     ScenarioFile,
     ScenarioFileError,
+    _absolute_plugin_files,
     clip_text,
     find_scenario,
     parse_quantity,
@@ -1167,6 +1168,8 @@ def load_sweep(
     data = base_spec.model_dump(mode="json", exclude_none=True)
     if spec.schemes is not None:
         data["schemes"] = copy.deepcopy(spec.schemes)
+        # the sweep's own schemes name plug-in files from the sweep file's folder
+        _absolute_plugin_files(data, Path(source).resolve().parent)
     tree = _Tree(data, scenario_source)
     try:  # the base file's own cross-field problems (a path with a gap, ...), or bad schemes
         tree.resolved()
