@@ -224,6 +224,17 @@ def load_results(folder: str | os.PathLike) -> Results:
             f"{folder}: not a shoal results folder (missing {', '.join(missing)}); "
             "expected the output of `shoal run`"
         )
+    # Never serve a result that cannot be verified: every file read is checked
+    # against the SHA-256 that shoal recorded in the folder's marker.
+    names = [
+        f for f in ("provenance.json", "metrics.csv", "table3.csv", "timeseries.nc")
+        if (folder / f).is_file()
+    ]  # fmt: skip
+    why = safety.verify_files(folder, names)
+    if why is not None:
+        raise ResultsError(
+            f"{folder}: refused, {why}; run `shoal run` again to write this folder anew"
+        )
     try:
         prov = json.loads((folder / "provenance.json").read_text())
         metrics = pd.read_csv(folder / "metrics.csv")

@@ -50,6 +50,8 @@ __all__ = [
     "write_marker",
     "read_marker",
     "is_shoal_folder",
+    "file_sha256",
+    "verify_files",
     "legacy_results",
     "FolderBusyError",
     "folder_lock",
@@ -148,7 +150,42 @@ def write_marker(
     }
     if files is not None:
         record["files"] = sorted(files)
+        record["sha256"] = {f: file_sha256(Path(folder) / f) for f in record["files"]}
     return _write_record(Path(folder), record)
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """The SHA-256 of a file's bytes, as hex."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def verify_files(folder: str | os.PathLike, names: list[str]) -> str | None:
+    """Why the files ``names`` of a shoal folder cannot be trusted, or None if each one is
+    as shoal wrote it (its SHA-256 recorded in the folder's marker)."""
+    folder = Path(folder)
+    marker = read_marker(folder)
+    sums = (marker or {}).get("sha256")
+    if not isinstance(sums, dict):
+        return (
+            f"it carries no checksums of its files (no {MARKER} with sha256: written by an "
+            "older shoal, or not by shoal)"
+        )
+    for name in names:
+        if name not in sums:
+            return f"{name} is not among the files shoal wrote there"
+        try:
+            digest = file_sha256(folder / name)
+        except OSError as exc:
+            return f"{name} cannot be read ({exc.strerror or exc})"
+        if digest != sums[name]:
+            return f"{name} changed after shoal wrote it (its SHA-256 does not match)"
+    return None
 
 
 def _write_record(folder: Path, record: dict) -> Path:
@@ -235,9 +272,10 @@ def _record_file(path: Path) -> None:
     marker = read_marker(path.parent)
     if marker is None or not isinstance(marker.get("files"), list):
         return
-    if path.name not in marker["files"]:
-        marker["files"] = sorted([*marker["files"], path.name])
-        _write_record(path.parent, marker)
+    marker["files"] = sorted({*marker["files"], path.name})
+    if isinstance(marker.get("sha256"), dict):
+        marker["sha256"][path.name] = file_sha256(path)
+    _write_record(path.parent, marker)
 
 
 def _user_files_error(shown: str, extra: list[str], fix: str) -> OutputTargetError:

@@ -647,9 +647,17 @@ class SweepStore:
             )
             if item.is_dir() and not item.is_symlink() and name == "_summary":
                 # the summary's own files only: a file of the user's there is kept
+                # (a summary folder with shoal's marker: the files its marker lists)
+                from .safety import MARKER, read_marker
+
+                listed = set((read_marker(item) or {}).get("files") or ())
                 for f in item.iterdir():
-                    if _SUMMARY_RE.match(f.name) and f.is_file() and not f.is_symlink():
-                        f.unlink()
+                    theirs = not (_SUMMARY_RE.match(f.name) or f.name in listed)
+                    if theirs or not f.is_file() or f.is_symlink():
+                        continue
+                    f.unlink()
+                if not any(f.name != MARKER for f in item.iterdir()):
+                    (item / MARKER).unlink(missing_ok=True)
                 with contextlib.suppress(OSError):
                     item.rmdir()
             elif ours and item.is_file():
