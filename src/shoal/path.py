@@ -1,11 +1,20 @@
 """Virtual-leader paths built of line and arc segments (Fu et al. 2021, Eq. 35).
 
+The frame, for the whole of shoal: eta = (x, y, psi) in the paper's earth-fixed
+north-east-down (NED) frame. x points north, y east (z down), and the heading
+psi is measured from north, clockwise seen from above: psi = 0 heads north,
+psi = pi/2 east. A positive yaw rate r, like a positive curvature or arc angle,
+turns the bow to starboard (right, clockwise seen from above). Figures and
+animations draw this frame as a chart: north (x) up, east (y) to the right,
+one scale on both axes (``plot(y, x)``).
+
 A path starts at a pose (x0, y0, psi0) and chains segments, each beginning
 where the previous one ends with the same heading (so a path is continuous in
 position and heading by construction). A segment has a length L (m) and a
-curvature kappa (1/m; 0 for a line, +1/radius for a left/counter-clockwise
-turn, -1/radius for a right turn). The leader traverses it at constant speed
-U (m/s), so at arc length sigma into a segment that starts at (xs, ys, psis)::
+curvature kappa (1/m; 0 for a line, +1/radius for a turn to starboard (right,
+clockwise seen from above), -1/radius for a turn to port (left)). The leader
+traverses it at constant speed U (m/s), so at arc length sigma into a segment
+that starts at (xs, ys, psis)::
 
     psi_t      = psis + kappa sigma                 (continuous heading, rad)
     p_t        = ps + sigma [cos psis, sin psis]                      (line)
@@ -14,8 +23,9 @@ U (m/s), so at arc length sigma into a segment that starts at (xs, ys, psis)::
     p_t_ddot   = U^2 kappa [-sin psi_t, cos psi_t],  r_t_dot = 0
 
 Past the end the last segment is continued. The paper's U path (Eq. 35) is
-:func:`paper_u_path`: a 40 pi m line east from (0, 50), a right half-circle of
-radius 20 m and a 40 pi m line west, at 1 m/s.
+:func:`paper_u_path`: a 40 pi m line north from (x, y) = (0, 50), a half-circle
+of radius 20 m turning to port (psi from 0 to -pi, towards the west), and a
+40 pi m line south, at 1 m/s.
 """
 
 from __future__ import annotations
@@ -67,7 +77,8 @@ class Line:
 class Arc:
     """A circular arc of ``radius`` metres turning by ``angle`` radians.
 
-    ``angle`` > 0 turns left (counter-clockwise, heading increasing), < 0 right.
+    ``angle`` > 0 increases the heading: a turn to starboard (right, clockwise seen
+    from above in the north-east-down frame); < 0 turns to port (left).
     """
 
     radius: float
@@ -246,6 +257,7 @@ def straight_line(start=(0.0, 0.0, 0.0), length: float = 300.0, speed: float = 1
 
 
 def circle(center=(0.0, 0.0), radius: float = 30.0, turns: float = 1.0, speed: float = 1.0) -> Path:
-    """A counter-clockwise circle starting south of ``center``, heading east."""
+    """A circle to starboard (clockwise seen from above), starting west of ``center``
+    (y = y_c - radius) heading north; ``center`` is (x, y) = (north, east) in m."""
     start = (center[0], center[1] - radius, 0.0)
     return Path(start=start, segments=(Arc(radius, 2 * math.pi * turns),), speed=speed)

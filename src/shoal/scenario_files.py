@@ -330,7 +330,8 @@ class LineSpec(_Model):
 
 
 class ArcSpec(_Model):
-    """A circular arc: ``radius`` (m), ``angle`` (rad, > 0 turns left, < 0 right)."""
+    """A circular arc: ``radius`` (m), ``angle`` (rad; north-east-down: > 0 turns to starboard
+    (right, clockwise seen from above), < 0 to port)."""
 
     type: Literal["arc"]
     radius: _bounded(ge=MIN_RADIUS, le=MAX_LENGTH) = Field(description="radius (m)")
