@@ -2,7 +2,8 @@
 
 :func:`animate_results` draws one scheme's followers as hull shapes pointing
 along their heading psi, with their wakes, their desired places (hollow
-circles) and the virtual leader (black triangle) on its path. The GIF is
+circles) and the virtual leader (black triangle) on its path, north up and
+east to the right (the frame of :mod:`shoal.path`). The GIF is
 written with matplotlib's PillowWriter; the MP4 with its FFMpegWriter when an
 ``ffmpeg`` executable is on the PATH.
 """
@@ -23,7 +24,14 @@ from matplotlib import animation  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
 from .output import Results  # noqa: E402
-from .plots import _VESSEL_COLOURS, _ok_schemes, leader_track, main_scheme  # noqa: E402
+from .plots import (  # noqa: E402
+    _VESSEL_COLOURS,
+    EAST_LABEL,
+    NORTH_LABEL,
+    _ok_schemes,
+    leader_track,
+    main_scheme,
+)
 from .safety import (  # noqa: E402
     OutputTargetError,
     atomic_file,
@@ -123,14 +131,15 @@ def _animate(results, folder, scheme, fmt, fps, frames, dpi, trail) -> list[Path
     pad = 0.08 * span
 
     fig, ax = plt.subplots(figsize=(6.4, 5.0), layout="constrained")
-    ax.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    # north-east-down drawn as a chart: east (y) to the right, north (x) up
+    ax.set_xlim(lo[1] - pad, hi[1] + pad)
+    ax.set_ylim(lo[0] - pad, hi[0] + pad)
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
+    ax.set_xlabel(EAST_LABEL)
+    ax.set_ylabel(NORTH_LABEL)
     ax.grid(alpha=0.3)
     if lead is not None:
-        ax.plot(lead[:, 0], lead[:, 1], "k--", lw=0.8, label="leader's path")
+        ax.plot(lead[:, 1], lead[:, 0], "k--", lw=0.8, label="leader's path")
     (leader_dot,) = ax.plot([], [], "k^", ms=7, label="virtual leader")
     wakes, hulls, targets = [], [], []
     for v in range(n_v):
@@ -153,11 +162,12 @@ def _animate(results, folder, scheme, fmt, fps, frames, dpi, trail) -> list[Path
         k = idx[i]
         for v in range(n_v):
             j0 = max(0, k - n_trail)
-            wakes[v].set_data(eta[j0 : k + 1, v, 0], eta[j0 : k + 1, v, 1])
-            hulls[v].set_xy(hull_outline(eta[k, v, 0], eta[k, v, 1], eta[k, v, 2], hull))
-            targets[v].set_data([eta_d[k, v, 0]], [eta_d[k, v, 1]])
+            wakes[v].set_data(eta[j0 : k + 1, v, 1], eta[j0 : k + 1, v, 0])
+            hull_xy = hull_outline(eta[k, v, 0], eta[k, v, 1], eta[k, v, 2], hull)
+            hulls[v].set_xy(hull_xy[:, ::-1])  # (north, east) -> (east, north)
+            targets[v].set_data([eta_d[k, v, 1]], [eta_d[k, v, 0]])
         if lead is not None:
-            leader_dot.set_data([lead[k, 0]], [lead[k, 1]])
+            leader_dot.set_data([lead[k, 1]], [lead[k, 0]])
         clock.set_text(f"t = {t[k]:6.1f} s")
         return [*wakes, *hulls, *targets, leader_dot, clock]
 

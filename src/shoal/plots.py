@@ -2,22 +2,34 @@
 
 :func:`make_figures` builds the figures of a :class:`~shoal.output.Results`
 (``shoal.output.load_results``); :func:`plot_results` writes them as PNG (or
-SVG, PDF). One colour per scheme in every figure (:func:`scheme_colours`).
-Runs that diverged are left out of every plot and named in the figure instead.
+SVG, PDF). Each scheme has one colour, one line style and one marker in every
+figure (:func:`scheme_styles`), so the schemes stay apart in greyscale. Runs that
+diverged are left out of every plot and named in the figure instead.
+
+The frame is the model's north-east-down frame (:mod:`shoal.path`): x north, y
+east, psi clockwise from north seen from above. Maps are drawn as charts are:
+north (x) up, east (y) to the right, equal scale on both axes.
+
+Axes are linear. Where one scheme's peak is more than :data:`ZOOM_RATIO` times
+another's, a second column zooms on the small ones. No norm is taken over mixed
+units: speed errors (m/s) and yaw-rate errors (rad/s) are separate figures, forces
+(N) and moments (N m) separate panels.
 
 =========  ===============================================================
 paper      figure here
 =========  ===============================================================
 Fig. 4     the formation of one scheme along the leader's path, the formation
            drawn every 25 s (``formation_every``)
-Fig. 5     the trajectories of every scheme, one panel each
+Fig. 5     the trajectories of every scheme, one panel each, same limits
 Fig. 6, 7  y and x position errors per vessel, every scheme
-Fig. 8     total velocity error |v_e| per vessel, every scheme
+Fig. 8a    translation speed error |(x_dot_e, y_dot_e)| (m/s) per vessel, every scheme
+Fig. 8b    yaw-rate error |r_e| (rad/s) per vessel, every scheme (the paper's
+           Fig. 8 plots one |v_e| over both)
 Fig. 9     surge and sway forces of one scheme, applied and commanded, limits drawn
 Fig. 10    yaw torque of one scheme, limits drawn
 Fig. 11-13 the compound disturbance theta and its estimate, per vessel and channel
-Fig. 14    the norms |theta| and |theta_hat| per vessel
-Fig. 15    the estimation error |theta_hat - theta| per vessel
+Fig. 14    the norms of theta and theta_hat per vessel: force (N), moment (N m)
+Fig. 15    the estimation error per vessel: force (N), moment (N m)
 =========  ===============================================================
 
 Figures 9-15 are of one scheme: SC-ESO if present and not diverged, else the
@@ -46,7 +58,11 @@ from .usertext import figure_text, mathtext_safe  # noqa: E402
 
 __all__ = [
     "SCHEME_COLOURS",
+    "SCHEME_LINESTYLES",
+    "SCHEME_MARKERS",
+    "ZOOM_RATIO",
     "scheme_colours",
+    "scheme_styles",
     "FigureOut",
     "make_figures",
     "plot_results",
@@ -58,25 +74,81 @@ __all__ = [
 
 SCHEME_COLOURS = {"SC-ESO": "#1f77b4", "ESO": "#ff7f0e", "HGO": "#2ca02c", "none": "#d62728"}
 """The paper's schemes' colours (blue, orange, green, red)."""
-_OTHER_COLOURS = ("#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f")
+SCHEME_LINESTYLES = {"SC-ESO": "-", "ESO": "--", "HGO": "-.", "none": ":"}
+"""The paper's schemes' line styles (solid, dashed, dash-dot, dotted)."""
+SCHEME_MARKERS = {"SC-ESO": "o", "ESO": "s", "HGO": "^", "none": "x"}
+"""The paper's schemes' markers (circle, square, triangle, cross)."""
+_OTHER_COLOURS = (
+    "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f",
+    "#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173", "#000000",
+)  # fmt: skip
+_OTHER_STYLES = ((0, (5, 1, 1, 1)), (0, (1, 1)), (0, (8, 2)), (0, (3, 1, 1, 1, 1, 1)), "-", "--")
+_OTHER_MARKERS = ("D", "v", "P", "*", "<", ">", "h", "p", "X", "d", "+", "1")
 _VESSEL_COLOURS = ("#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#e6ab02", "#a6761d")
-_VESSEL_STYLES = ("-", "--", ":", "-.", (0, (5, 1, 1, 1)), (0, (1, 2)), (0, (8, 2)))
 FORMATS = ("png", "svg", "pdf")
+ZOOM_RATIO = 20.0
+"""Peak ratio between schemes above which an error figure gets a zoom column."""
+MARKS_PER_LINE = 12
+"""About this many markers on each line (``markevery``), staggered between schemes."""
 _LIMIT_STYLE = {"color": "#b22222", "ls": "--", "lw": 1.0}
 _EARTH = ("x", "y", "psi")
 _EARTH_UNITS = ("N", "N", "N m")
+EAST_LABEL = "east y (m)"
+NORTH_LABEL = "north x (m)"
 
 
 def scheme_colours(names: Sequence[str]) -> dict[str, str]:
     """A colour for each scheme: the paper's four fixed, others in order of appearance."""
+    return {name: style["color"] for name, style in scheme_styles(names).items()}
+
+
+def scheme_styles(names: Sequence[str]) -> dict[str, dict]:
+    """Colour, line style and marker of each scheme (matplotlib ``plot`` keywords).
+
+    The paper's four schemes have fixed styles; others take, in order of
+    appearance, colours and markers from cycles of 12 and line styles from a cycle of
+    6: up to 16 schemes differ pairwise in colour and marker.
+    """
     out, k = {}, 0
     for name in names:
         if name in SCHEME_COLOURS:
-            out[name] = SCHEME_COLOURS[name]
+            out[name] = {
+                "color": SCHEME_COLOURS[name],
+                "ls": SCHEME_LINESTYLES[name],
+                "marker": SCHEME_MARKERS[name],
+            }
         else:
-            out[name] = _OTHER_COLOURS[k % len(_OTHER_COLOURS)]
+            out[name] = {
+                "color": _OTHER_COLOURS[k % len(_OTHER_COLOURS)],
+                "ls": _OTHER_STYLES[k % len(_OTHER_STYLES)],
+                "marker": _OTHER_MARKERS[k % len(_OTHER_MARKERS)],
+            }
             k += 1
     return out
+
+
+def _scheme_line(ax, x, y, name: str, style: dict, k: int, n: int, **kw):
+    """Plot one line of scheme ``name`` in its style (the line's gid is "scheme:NAME").
+
+    Markers come every ~1/MARKS_PER_LINE of the line, shifted between lines (``k``
+    of ``n``) so that the schemes' markers do not sit on each other.
+    """
+    step = max(1, len(x) // MARKS_PER_LINE)
+    (line,) = ax.plot(
+        x,
+        y,
+        color=style["color"],
+        ls=style["ls"],
+        marker=style["marker"],
+        markevery=(int(step * k / max(n, 1)) % step, step),
+        ms=kw.pop("ms", 5),
+        mfc="none" if style["marker"] not in ("x", "+", "1") else style["color"],
+        mew=1.0,
+        lw=kw.pop("lw", 1.2),
+        gid=f"scheme:{name}",
+        **kw,
+    )
+    return line
 
 
 @dataclass
@@ -168,19 +240,39 @@ def _top_legend(fig: Figure, ax, handles=None, labels=None) -> None:
         )
 
 
-def _symlog_if_wide(ax, series: list[np.ndarray], linthresh: float) -> bool:
-    """Use a symmetric-log y axis when one series is 20x larger than another."""
-    peaks = [np.nanmax(np.abs(s)) for s in series if s.size and np.isfinite(s).any()]
-    peaks = [p for p in peaks if p > 0]
-    if len(peaks) > 1 and max(peaks) > 20 * min(peaks) and max(peaks) > 10 * linthresh:
-        ax.set_yscale("symlog", linthresh=linthresh)
-        return True
-    return False
+def _peak(a: np.ndarray) -> float:
+    a = np.abs(np.asarray(a, dtype=float))
+    a = a[np.isfinite(a)]
+    return float(a.max()) if a.size else 0.0
+
+
+def _small_schemes(peaks: dict[str, float]) -> list[str]:
+    """The schemes dwarfed by the largest: peak at most 1/ZOOM_RATIO of it (none if one)."""
+    top = max(peaks.values(), default=0.0)
+    return [s for s, p in peaks.items() if top > 0 and p * ZOOM_RATIO < top]
+
+
+def _limits(*arrays: np.ndarray, pad: float = 0.05) -> tuple[float, float]:
+    """(lo, hi) around the finite values of ``arrays``, padded by ``pad`` of the span."""
+    vals = np.concatenate([np.ravel(np.asarray(a, dtype=float)) for a in arrays])
+    vals = vals[np.isfinite(vals)]
+    if not vals.size:
+        return -1.0, 1.0
+    lo, hi = float(vals.min()), float(vals.max())
+    span = max(hi - lo, 1e-9)
+    return lo - pad * span, hi + pad * span
 
 
 # ---------------------------------------------------------------------------
 # The figures
 # ---------------------------------------------------------------------------
+
+
+def _chart(ax) -> None:
+    """A map panel: east to the right, north up, one metre the same on both axes."""
+    ax.set_xlabel(EAST_LABEL)
+    ax.set_ylabel(NORTH_LABEL)
+    ax.grid(alpha=0.3)
 
 
 def _fig_formation(results: Results, scheme: str, every: float) -> FigureOut:
@@ -189,16 +281,17 @@ def _fig_formation(results: Results, scheme: str, every: float) -> FigureOut:
     n_v = eta.shape[1]
     fig, ax = plt.subplots(figsize=(8, 6), layout="constrained")
     lead = leader_track(results)
+    # plot(east, north): the NED frame drawn as a chart, north up
     if lead is not None:
-        ax.plot(lead[:, 0], lead[:, 1], "k--", lw=1.2, label="virtual leader")
+        ax.plot(lead[:, 1], lead[:, 0], "k--", lw=1.2, label="virtual leader")
     for v in range(n_v):
         c = _VESSEL_COLOURS[v % len(_VESSEL_COLOURS)]
-        ax.plot(eta[:, v, 0], eta[:, v, 1], color=c, lw=1.4, label=f"vessel {v + 1}")
-        ax.plot(eta[0, v, 0], eta[0, v, 1], "o", color=c, ms=5, mfc="none")
+        ax.plot(eta[:, v, 1], eta[:, v, 0], color=c, lw=1.4, label=f"vessel {v + 1}")
+        ax.plot(eta[0, v, 1], eta[0, v, 0], "o", color=c, ms=5, mfc="none")
     times = np.arange(0.0, t[-1] + 1e-9, every) if every > 0 else np.array([])
     for k, tk in enumerate(times):
         i = int(np.argmin(np.abs(t - tk)))
-        pts = eta[i, :, :2]
+        pts = eta[i, :, 1::-1]  # (east, north) of each vessel
         if n_v > 2:
             order = _polygon_order(pts)
             poly = np.vstack([pts[order], pts[order[:1]]])
@@ -214,7 +307,7 @@ def _fig_formation(results: Results, scheme: str, every: float) -> FigureOut:
         )
         for v in range(n_v):
             ax.plot(pts[v, 0], pts[v, 1], "D", color=_VESSEL_COLOURS[v % 7], ms=5)
-        top = pts[int(np.argmax(pts[:, 1]))]
+        top = pts[int(np.argmax(pts[:, 1]))]  # the northernmost vessel
         ax.annotate(
             f"{t[i]:.0f} s",
             top,
@@ -225,19 +318,17 @@ def _fig_formation(results: Results, scheme: str, every: float) -> FigureOut:
             ha="center",
             va="bottom",
         )
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
+    _chart(ax)
     ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
-    title = f"Formation trajectories ({scheme}); rhombi every {every:g} s"
+    title = f"Formation trajectories ({scheme}); the formation every {every:g} s"
     _finish(fig, title)
     return FigureOut(
         "4",
         "fig04_formation",
         title,
         f"Fig. 4: the followers of the {scheme} scheme along the virtual leader's "
-        f"path (black dashes); circles mark the start, the dotted polygon joins the "
+        f"path (black dashes), north up; circles mark the start, the dotted polygon joins the "
         f"vessels every {every:g} s.",
         fig,
     )
@@ -248,20 +339,37 @@ def _polygon_order(pts: np.ndarray) -> np.ndarray:
     return np.argsort(np.arctan2(pts[:, 1] - c[1], pts[:, 0] - c[0]))
 
 
-def _fig_compare(results: Results, colours) -> FigureOut:
+def _fig_compare(results: Results, styles) -> FigureOut:
     names = results.dataset.scheme.values.tolist()
     ok = set(_ok_schemes(results))
     n = len(names)
     cols = 2 if n > 1 else 1
     rows = math.ceil(n / cols)
-    fig, axes = plt.subplots(
-        rows, cols, figsize=(5.2 * cols, 4.2 * rows), layout="constrained", squeeze=False
-    )
     lead = leader_track(results)
+    # one set of limits for every panel, so the panels compare at a glance
+    tracks = [_var(results, "eta", s)[:, :, :2] for s in names if s in ok]
+    if lead is not None:
+        tracks.append(lead[:, None, :])
+    east = _limits(*[a[..., 1] for a in tracks]) if tracks else (-1.0, 1.0)
+    north = _limits(*[a[..., 0] for a in tracks]) if tracks else (-1.0, 1.0)
+    fig, axes = plt.subplots(
+        rows,
+        cols,
+        figsize=(5.2 * cols, 4.2 * rows),
+        layout="constrained",
+        squeeze=False,
+        sharex=True,
+        sharey=True,
+    )
+    handles, labels = [], []
     for k, name in enumerate(names):
         ax = axes.flat[k]
+        st = styles[name]
         if lead is not None:
-            ax.plot(lead[:, 0], lead[:, 1], "k--", lw=1.0, label="leader")
+            (h,) = ax.plot(lead[:, 1], lead[:, 0], color="k", ls=(0, (2, 2)), lw=0.8)
+            if k == 0:
+                handles.append(h)
+                labels.append("virtual leader")
         if name not in ok:
             ax.text(
                 0.5,
@@ -275,77 +383,125 @@ def _fig_compare(results: Results, colours) -> FigureOut:
         else:
             eta = _var(results, "eta", name)
             for v in range(eta.shape[1]):
-                ax.plot(
-                    eta[:, v, 0],
-                    eta[:, v, 1],
-                    color=colours[name],
-                    lw=1.2,
-                    ls=_VESSEL_STYLES[v % len(_VESSEL_STYLES)],
-                    label=f"vessel {v + 1}",
-                )
-                ax.plot(eta[0, v, 0], eta[0, v, 1], "o", color=colours[name], ms=4, mfc="none")
-        ax.set_title(mathtext_safe(name), color=colours[name], fontsize=10, fontweight="bold")
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
+                line = _scheme_line(ax, eta[:, v, 1], eta[:, v, 0], name, st, v, eta.shape[1])
+                if v == 0:
+                    handles.append(line)
+                    labels.append(mathtext_safe(name))
+                for i, where in ((0, "start"), (-1, "end")):
+                    ax.annotate(
+                        f"{v + 1}",
+                        (eta[i, v, 1], eta[i, v, 0]),
+                        xytext=(3, 3),
+                        textcoords="offset points",
+                        fontsize=7,
+                        color=st["color"],
+                        gid=f"vessel {v + 1} {where}",
+                    )
+        ax.set_title(mathtext_safe(name), color=st["color"], fontsize=10, fontweight="bold")
+        _chart(ax)
+        ax.set_xlim(*east)
+        ax.set_ylim(*north)
+        ax.set_aspect("equal", adjustable="box")
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
-    title = "Trajectories of every scheme (line style: vessel)"
+    _top_legend(fig, axes.flat[0], handles, labels)
+    title = "Trajectories of every scheme, north up (numbers: vessel at start and end)"
     _finish(fig, title, _divergence_note(results, [s for s in names if s not in ok]))
     return FigureOut(
         "5",
         "fig05_schemes",
         title,
-        "Fig. 5: each scheme's followers (one panel per scheme, in its colour; "
-        "line style per vessel) against the leader's path.",
+        "Fig. 5: each scheme's followers against the leader's path, one panel per scheme "
+        "(its colour, line style and marker; the number at each end of a track is the "
+        "vessel's), all panels at the same scale and limits, north up.",
         fig,
     )
 
 
-def _fig_errors(results, colours, number, stem, what) -> FigureOut:
+_ERRORS = {
+    # what: (symbol, unit, description, caption)
+    "y": ("y_e", "m", "east position error", "Fig. 6: y_e = y - y_d of each vessel (east, m)."),
+    "x": ("x_e", "m", "north position error", "Fig. 7: x_e = x - x_d of each vessel (north, m)."),
+    "speed": (
+        "|(x_dot_e, y_dot_e)|",
+        "m/s",
+        "translation speed error",
+        "Fig. 8a: the translation speed error |(x_dot_e, y_dot_e)| of each vessel (m/s), the "
+        "first two components of v_e = eta_dot - v_d (Eq. 15); its norm is the same in the "
+        "body frame, sqrt(u_e^2 + v_e^2).",
+    ),
+    "yaw": (
+        "|r_e|",
+        "rad/s",
+        "yaw-rate error",
+        "Fig. 8b: the yaw-rate error |r_e| of each vessel (rad/s), the third component of v_e. "
+        "The paper's Fig. 8 shows one |v_e| over all three components, a norm over m/s and "
+        "rad/s; here they are apart.",
+    ),
+}
+
+
+def _error_signal(results: Results, name: str, what: str) -> np.ndarray:
+    """(time, vessel) values of one error signal of one scheme."""
+    if what in ("x", "y"):
+        return _var(results, "eta_e", name)[:, :, "xy".index(what)]
+    ve = _var(results, "v_e", name)
+    if what == "speed":
+        return np.hypot(ve[:, :, 0], ve[:, :, 1])
+    return np.abs(ve[:, :, 2])
+
+
+def _fig_errors(results, styles, number, stem, what) -> FigureOut:
     t = results.dataset.time.values
     names = results.dataset.scheme.values.tolist()
     ok = _ok_schemes(results)
     n_v = results.dataset.sizes["vessel"]
+    symbol, unit, desc, caption = _ERRORS[what]
+    signals = {name: _error_signal(results, name, what) for name in ok}
+    small = _small_schemes({name: _peak(y) for name, y in signals.items()})
+    cols = 2 if small else 1
     fig, axes = plt.subplots(
-        n_v, 1, figsize=(8, 1.9 * n_v + 0.9), sharex=True, layout="constrained", squeeze=False
+        n_v,
+        cols,
+        figsize=(8 if cols == 1 else 11, 1.9 * n_v + 1.1),
+        sharex=True,
+        sharey="col",  # the vessels' panels compare: one y range per column
+        layout="constrained",
+        squeeze=False,
     )
-    label, unit, linthresh = {
-        "y": ("y_e", "m", 1.0),
-        "x": ("x_e", "m", 1.0),
-        "ve": ("|v_e|", "m/s, rad/s", 0.1),
-    }[what]
     handles = []
     for v in range(n_v):
-        ax = axes[v, 0]
-        series = []
-        for name in ok:
-            if what == "ve":
-                ve = _var(results, "v_e", name)[:, v]
-                y = np.sqrt(np.sum(ve**2, axis=1))
+        for c in range(cols):
+            ax = axes[v, c]
+            shown = ok if c == 0 else small
+            for name in shown:
+                line = _scheme_line(
+                    ax, t, signals[name][:, v], name, styles[name], ok.index(name), len(ok), lw=1.1
+                )
+                line.set_label(mathtext_safe(name))
+                if v == 0 and c == 0:
+                    handles.append(line)
+            ax.axhline(0, color="k", lw=0.5)
+            ax.grid(alpha=0.3)
+            if what in ("x", "y"):
+                ax.set_ylabel(f"{symbol}{v + 1} ({unit})", fontsize=9)
             else:
-                y = _var(results, "eta_e", name)[:, v, "xy".index(what)]
-            series.append(y)
-            (line,) = ax.plot(t, y, color=colours[name], lw=1.1, label=mathtext_safe(name))
-            if v == 0:
-                handles.append(line)
-        log = _symlog_if_wide(ax, series, linthresh)
-        ax.set_ylabel(f"{label}{v + 1} ({unit})" + ("\nsymlog" if log else ""), fontsize=9)
-        ax.axhline(0, color="k", lw=0.5)
-        ax.grid(alpha=0.3)
+                ax.set_ylabel(f"vessel {v + 1} ({unit})", fontsize=9)
+        if small:
+            lo, hi = _limits(*[signals[s] for s in small], pad=0.08)
+            axes[v, 1].set_ylim(lo, hi)
+    if small:
+        axes[0, 1].set_title(mathtext_safe("zoom: " + ", ".join(small)), fontsize=9, loc="left")
+    axes[0, 0].set_title(symbol + (": all schemes" if small else ""), fontsize=9, loc="left")
     _top_legend(fig, axes[0, 0], handles, [h.get_label() for h in handles])
-    axes[-1, 0].set_xlabel("time (s)")
-    desc = {"y": "y position error", "x": "x position error", "ve": "total velocity error"}[what]
+    for c in range(cols):
+        axes[-1, c].set_xlabel("time (s)")
     title = f"{desc.capitalize()} of each vessel, every scheme"
     _finish(fig, title, _divergence_note(results, [s for s in names if s not in ok]))
-    caption = {
-        "y": "Fig. 6: y_e = y - y_d of each vessel.",
-        "x": "Fig. 7: x_e = x - x_d of each vessel.",
-        "ve": "Fig. 8: |v_e| = |eta_dot - v_d| of each vessel (its three components combined).",
-    }[what]
-    caption += " A symmetric-log axis is used where the schemes differ by more than 20 times."
+    caption += (
+        f" Linear axes; where one scheme's peak is more than {ZOOM_RATIO:g} times another's, "
+        "the right-hand column shows the small ones alone on their own scale."
+    )
     return FigureOut(number, stem, title, caption, fig)
 
 
@@ -424,33 +580,47 @@ def _fig_disturbance(results, scheme, colour, v) -> FigureOut:
     return FigureOut(number, f"fig{11 + min(v, 2)}_disturbance_vessel{v + 1}", title, caption, fig)
 
 
+_PARTS = ((slice(0, 2), "force", "N"), (slice(2, 3), "moment", "N m"))
+"""theta's force part (x, y; N) and moment part (psi; N m): never one norm over both."""
+
+
 def _fig_norms(results, scheme, colour) -> FigureOut:
     t = results.dataset.time.values
     th = _var(results, "theta", scheme)
     thh = _var(results, "theta_hat", scheme)
     n_v = th.shape[1]
     fig, axes = plt.subplots(
-        n_v, 1, figsize=(8, 1.9 * n_v + 0.9), sharex=True, layout="constrained", squeeze=False
-    )
-    for v in range(n_v):
-        ax = axes[v, 0]
-        a = np.linalg.norm(th[:, v], axis=1)
-        b = np.linalg.norm(thh[:, v], axis=1)
-        ax.plot(t, a, color="k", lw=1.0, label="|theta| (true)")
-        ax.plot(t, b, color=colour, lw=1.0, ls="--", label=mathtext_safe(f"|theta_hat| ({scheme})"))
-        ax.set_ylim(0, 1.25 * np.nanpercentile(a, 99.5) + 1e-6)
-        ax.set_ylabel(f"vessel {v + 1}\n(N, N m)", fontsize=9)
-        ax.grid(alpha=0.3)
+        n_v, 2, figsize=(11, 1.9 * n_v + 0.9), sharex=True, sharey="col",
+        layout="constrained", squeeze=False,
+    )  # fmt: skip
+    for c, (part, what, unit) in enumerate(_PARTS):
+        top = 0.0
+        for v in range(n_v):
+            ax = axes[v, c]
+            a = np.linalg.norm(th[:, v, part], axis=1)
+            b = np.linalg.norm(thh[:, v, part], axis=1)
+            ax.plot(t, a, color="k", lw=1.0, label="true")
+            ax.plot(
+                t, b, color=colour, lw=1.0, ls="--", label=mathtext_safe(f"estimate ({scheme})")
+            )
+            top = max(top, 1.25 * float(np.nanpercentile(a, 99.5)) + 1e-6)
+            ax.set_ylabel(f"vessel {v + 1} ({unit})", fontsize=9)
+            ax.grid(alpha=0.3)
+        axes[0, c].set_ylim(0, top)  # shared down the column
+        sym = "|(theta_x, theta_y)|" if c == 0 else "|theta_psi|"
+        axes[0, c].set_title(f"{what} {sym} ({unit})", fontsize=10)
     _top_legend(fig, axes[0, 0])
-    axes[-1, 0].set_xlabel("time (s)")
+    for c in range(2):
+        axes[-1, c].set_xlabel("time (s)")
     title = f"Compound-disturbance norms, true and estimated ({scheme})"
     _finish(fig, title)
     return FigureOut(
         "14",
         "fig14_disturbance_norms",
         title,
-        "Fig. 14: |theta| (the three components, N and N m, combined) and the norm "
-        "of its estimate, per vessel.",
+        "Fig. 14: the compound disturbance theta and its estimate per vessel: the force part "
+        "|(theta_x, theta_y)| in N (left) and the moment |theta_psi| in N m (right), apart "
+        "because a norm over N and N m has no unit.",
         fig,
     )
 
@@ -463,45 +633,50 @@ def _fig_est_errors(results, scheme, colour) -> FigureOut:
     thr = prov.get("estimation_threshold", 0.02)
     transient = prov.get("transient", 100.0)
     fig, axes = plt.subplots(
-        n_v, 1, figsize=(8, 1.9 * n_v + 0.9), sharex=True, layout="constrained", squeeze=False
-    )
-    for v in range(n_v):
-        ax = axes[v, 0]
-        e = np.linalg.norm(err[:, v], axis=1)
-        ax.semilogy(t, np.maximum(e, 1e-6), color=colour, lw=0.9, label="|theta_hat - theta|")
-        ax.axhline(thr, **_LIMIT_STYLE, label=f"{thr:g} (the paper's bound)")
-        ax.axvspan(
-            0,
-            min(transient, t[-1]),
-            color="0.9",
-            zorder=0,
-            label=f"transient (< {transient:g} s)" if v == 0 else None,
-        )
-        after = t >= transient
-        if after.any():
-            frac = float(np.mean(e[after] < thr))
-            ax.text(
-                0.99,
-                0.92,
-                f"after {transient:g} s: {100 * frac:.0f}% of the time < {thr:g}",
-                transform=ax.transAxes,
-                ha="right",
-                va="top",
-                fontsize=8,
+        n_v, 2, figsize=(11, 1.9 * n_v + 0.9), sharex=True, sharey=True,
+        layout="constrained", squeeze=False,
+    )  # fmt: skip
+    for c, (part, what, unit) in enumerate(_PARTS):
+        for v in range(n_v):
+            ax = axes[v, c]
+            e = np.linalg.norm(err[:, v, part], axis=1)
+            ax.semilogy(t, np.maximum(e, 1e-6), color=colour, lw=0.9, label="estimation error")
+            ax.axhline(thr, **_LIMIT_STYLE, label=f"{thr:g} (the paper's bound)")
+            ax.axvspan(
+                0,
+                min(transient, t[-1]),
+                color="0.9",
+                zorder=0,
+                label=f"transient (< {transient:g} s)" if v == 0 and c == 0 else None,
             )
-        ax.set_ylabel(f"vessel {v + 1}\n(N, N m)", fontsize=9)
-        ax.grid(alpha=0.3, which="both")
+            after = t >= transient
+            if after.any():
+                frac = float(np.mean(e[after] < thr))
+                ax.text(
+                    0.99,
+                    0.92,
+                    f"after {transient:g} s: {100 * frac:.0f}% of the time < {thr:g} {unit}",
+                    transform=ax.transAxes,
+                    ha="right",
+                    va="top",
+                    fontsize=8,
+                )
+            ax.set_ylabel(f"vessel {v + 1} ({unit})", fontsize=9)
+            ax.grid(alpha=0.3, which="both")
+        sym = "|(e_x, e_y)|" if c == 0 else "|e_psi|"
+        axes[0, c].set_title(f"{what} {sym} ({unit})", fontsize=10)
     _top_legend(fig, axes[0, 0])
-    axes[-1, 0].set_xlabel("time (s)")
+    for c in range(2):
+        axes[-1, c].set_xlabel("time (s)")
     title = f"Estimation error of the compound disturbance ({scheme}), log scale"
     _finish(fig, title)
     return FigureOut(
         "15",
         "fig15_estimation_errors",
         title,
-        f"Fig. 15: |theta_hat - theta| per vessel on a log axis, against the "
-        f"paper's {thr:g} (its text: 'most of the estimation error does not "
-        f"exceed 0.02').",
+        f"Fig. 15: the estimation error e = theta_hat - theta per vessel on a log axis: its "
+        f"force part |(e_x, e_y)| in N (left) and moment |e_psi| in N m (right), against the "
+        f"paper's {thr:g} (its text: 'most of the estimation error does not exceed 0.02').",
         fig,
     )
 
@@ -516,17 +691,19 @@ def make_figures(
             "with a record interval above 0 to plot"
         )
     names = results.dataset.scheme.values.tolist()
-    colours = scheme_colours(names)
+    styles = scheme_styles(names)
+    colours = {name: st["color"] for name, st in styles.items()}
     main = main_scheme(results, scheme)
     ok = _ok_schemes(results)
     builds = []  # made one at a time, so that only one figure is open per step
     if main is not None and main in ok:
         builds.append(lambda: _fig_formation(results, main, formation_every))
-    builds.append(lambda: _fig_compare(results, colours))
+    builds.append(lambda: _fig_compare(results, styles))
     if ok:
         for number, stem, what in (("6", "fig06_y_errors", "y"), ("7", "fig07_x_errors", "x"),
-                                   ("8", "fig08_velocity_errors", "ve")):  # fmt: skip
-            builds.append(lambda a=(number, stem, what): _fig_errors(results, colours, *a))
+                                   ("8a", "fig08_speed_errors", "speed"),
+                                   ("8b", "fig08_yaw_rate_errors", "yaw")):  # fmt: skip
+            builds.append(lambda a=(number, stem, what): _fig_errors(results, styles, *a))
     if main is not None and main in ok:
         c = colours[main]
         builds.append(lambda: _fig_forces(results, main, c, (0, 1), "9", "fig09_surge_sway_forces"))
