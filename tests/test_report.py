@@ -44,7 +44,7 @@ def test_report_is_self_contained(report_file, paper):
     text = report_file.read_text()
     assert text.startswith("<!DOCTYPE html>")
     assert not re.search(r"""(src|href)=["'](http|//|file:)""", text)
-    assert text.count("data:image/png;base64,") == 12
+    assert text.count("data:image/png;base64,") == 13
     assert 'id="table3"' in text and "PASS" in text and "FAIL" in text
     for key in paper.provenance["scenario"]["choices"]:
         assert key in text
@@ -80,7 +80,7 @@ def test_report_renders_in_chromium(report_file, tmp_path):
             widths = page.eval_on_selector_all(
                 "img.figure", "imgs => imgs.map(i => [i.complete, i.naturalWidth, i.naturalHeight])"
             )
-            assert len(widths) == 12
+            assert len(widths) == 13
             assert all(ok and w > 0 and h > 0 for ok, w, h in widths), widths
             shot = tmp_path / "report.png"
             page.screenshot(path=str(shot), full_page=True)

@@ -247,7 +247,7 @@ def test_plot_with_a_mathtext_label(tiny, at_home):
     with matplotlib.rc_context({"text.usetex": True}):  # as a user's matplotlibrc may say
         res = runner.invoke(app, ["plot", str(out), "--output", str(figs), "--scheme", MATH])
     assert res.exit_code == 0, res.output
-    assert len(list(figs.glob("*.png"))) == 12
+    assert len(list(figs.glob("*.png"))) == 13
     assert str(figs / "fig09_surge_sway_forces.png") in res.output
 
 
@@ -297,7 +297,7 @@ def _check_figures(results, schemes, main, every=True):
                 seen[fo.stem] = _figure_texts(fo.figure)
         finally:
             plt.close(fo.figure)
-    assert len(seen) == (12 if every else 4)
+    assert len(seen) == (13 if every else 4)
     assert [s for s in seen["fig05_schemes"] if s in schemes] == schemes  # panel titles
     assert set(schemes) <= set(seen["fig06_y_errors"])  # the legend, every label
     assert any(main in s for s in seen["fig09_surge_sway_forces"])  # the title

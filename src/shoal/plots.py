@@ -321,7 +321,7 @@ def _fig_formation(results: Results, scheme: str, every: float) -> FigureOut:
     _chart(ax)
     ax.set_aspect("equal", adjustable="datalim")
     ax.legend(fontsize=8, loc="best")
-    title = f"Formation trajectories ({scheme}); the formation every {every:g} s"
+    title = f"Formation trajectories ({scheme}); rhombi every {every:g} s"
     _finish(fig, title)
     return FigureOut(
         "4",
@@ -383,10 +383,7 @@ def _fig_compare(results: Results, styles) -> FigureOut:
         else:
             eta = _var(results, "eta", name)
             for v in range(eta.shape[1]):
-                line = _scheme_line(ax, eta[:, v, 1], eta[:, v, 0], name, st, v, eta.shape[1])
-                if v == 0:
-                    handles.append(line)
-                    labels.append(mathtext_safe(name))
+                _scheme_line(ax, eta[:, v, 1], eta[:, v, 0], name, st, v, eta.shape[1])
                 for i, where in ((0, "start"), (-1, "end")):
                     ax.annotate(
                         f"{v + 1}",
