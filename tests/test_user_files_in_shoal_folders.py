@@ -131,3 +131,29 @@ def test_figures_and_report_are_shoal_s_a_user_file_among_them_is_not(work, resu
     res = invoke("report", results, "--output", mine)
     assert res.exit_code == 2 and "not written by shoal" in res.output
     assert mine.read_text() == "<html>my own page</html>"
+
+
+@pytest.mark.parametrize("name", ["metrics.csv", "provenance.json", "timeseries.nc"])
+def test_a_results_file_changed_after_shoal_wrote_it_is_never_served(work, results, name):
+    # The marker holds the SHA-256 of every file shoal wrote; load_results (and so
+    # plot, report and animate) refuses a file whose bytes no longer match.
+    from shoal.output import ResultsError, load_results
+
+    assert load_results(results).metrics is not None  # as written: served
+    path = results / name
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0x01  # one bit
+    path.write_bytes(bytes(data))
+    with pytest.raises(ResultsError, match=f"{name} changed after shoal wrote it"):
+        load_results(results)
+    for command in ("plot", "report"):
+        res = invoke(command, results)
+        assert res.exit_code == 2 and "changed after shoal wrote it" in res.output, res.output
+
+
+def test_a_results_folder_without_checksums_is_refused(work, results):
+    from shoal.output import ResultsError, load_results
+
+    (results / MARKER).unlink()
+    with pytest.raises(ResultsError, match="carries no checksums"):
+        load_results(results)
