@@ -207,12 +207,15 @@ def sweep(
 
 def _checked_line(sw) -> str:
     """How many cases load_sweep resolved, and when the others are."""
+    from .sweeps import EXTREMES_SCANNED
+
     if sw.checked_cases >= sw.n_cases:
         return f"checked: all {sw.n_cases:,} cases resolved through the scenario loader"
+    scanned = f" of the first {EXTREMES_SCANNED:,} samples" if sw.samples > EXTREMES_SCANNED else ""
     return (
         f"checked: {sw.checked_cases:,} of {sw.n_cases:,} cases resolved through the scenario "
         "loader (every list and grid value, each random parameter's smallest and largest "
-        "draw, and an even spread); the others are checked as their chunk runs"
+        f"draw{scanned}, and an even spread); the others are checked as their chunk runs"
     )
 
 

@@ -871,9 +871,21 @@ class Sweep:
     design_draws: np.ndarray | None  # (samples, n_random) if held (Latin hypercube), else None
     vessels_per_point: np.ndarray  # (n_points,): a case's vessels depend on its grid point only
     column_types: dict[str, str] = field(default_factory=dict)
-    fingerprint: str = ""
+    fingerprint_value: str | None = field(default=None, repr=False)  # see .fingerprint
     draw_extremes: tuple[int, ...] = ()  # samples drawing each random parameter's min and max
     checked_cases: int = 0  # cases resolved by load_sweep (the others: as their chunk runs)
+
+    @property
+    def fingerprint(self) -> str:
+        """The sweep's fingerprint (:func:`_fingerprint`), computed on first use: it hashes
+        every draw, which ``--check`` never needs."""
+        if self.fingerprint_value is None:
+            self.fingerprint_value = _fingerprint(self)
+        return self.fingerprint_value
+
+    @fingerprint.setter
+    def fingerprint(self, value: str) -> None:
+        self.fingerprint_value = value
 
     @property
     def name(self) -> str:
@@ -1384,9 +1396,10 @@ def load_sweep(
         p.name: _column_type(list(p.values)) if p.kind != "random" else "float64" for p in params
     }
 
-    # --- the fingerprint (one pass over the draws, finding their extremes), then cases
-    # through the scenario loader
-    sweep.fingerprint = _fingerprint(sweep)
+    # --- the samples with each random parameter's extreme draws (of the first
+    # EXTREMES_SCANNED samples: bounded for any size), then cases through the loader;
+    # the fingerprint, a pass over every draw, waits until a run needs it
+    sweep.draw_extremes = _scan_draws(sweep, min(sweep.samples, EXTREMES_SCANNED))
     if check_cases:
         _check_cases(sweep)
     return sweep
@@ -1550,12 +1563,23 @@ def _fingerprint_design(sweep: Sweep) -> str:
             }
         ).encode()
     )
-    # the draws' row-major bytes, a block of samples at a time (never all held); the same
-    # pass finds the samples with each random parameter's smallest and largest draw
+    # the draws' row-major bytes, a block of samples at a time (never all held)
+    _scan_draws(sweep, sweep.samples, h)
+    return h.hexdigest()
+
+
+EXTREMES_SCANNED = 1 << 17
+"""Samples scanned for each random parameter's extreme draws when a sweep is checked."""
+
+
+def _scan_draws(sweep: Sweep, n: int, h=None) -> tuple[int, ...]:
+    """The samples (of the first ``n``) with each random parameter's smallest and largest
+    draw; the draws' row-major bytes also go into the hash ``h`` when given."""
     low = high = None
-    for start in range(0, sweep.samples, _BLOCK):
-        block = sweep.sample_draws(np.arange(start, min(start + _BLOCK, sweep.samples)))
-        h.update(np.ascontiguousarray(block, dtype="<f8").tobytes())
+    for start in range(0, n, _BLOCK):
+        block = sweep.sample_draws(np.arange(start, min(start + _BLOCK, n)))
+        if h is not None:
+            h.update(np.ascontiguousarray(block, dtype="<f8").tobytes())
         if block.shape[1]:
             i_lo, i_hi = np.argmin(block, axis=0), np.argmax(block, axis=0)
             cols = np.arange(block.shape[1])
@@ -1566,9 +1590,9 @@ def _fingerprint_design(sweep: Sweep) -> str:
                 lo, hi = b_lo < low[0], b_hi > high[0]
                 low = (np.where(lo, b_lo, low[0]), np.where(lo, i_lo + start, low[1]))
                 high = (np.where(hi, b_hi, high[0]), np.where(hi, i_hi + start, high[1]))
-    if low is not None:
-        sweep.draw_extremes = tuple(sorted({int(i) for i in (*low[1], *high[1])}))
-    return h.hexdigest()
+    if low is None:
+        return ()
+    return tuple(sorted({int(i) for i in (*low[1], *high[1])}))
 
 
 def _fingerprint(sweep: Sweep) -> str:
