@@ -1,4 +1,4 @@
-"""Performance metrics (Fu et al. 2021, Table 3, and the checks of READING.md item 12).
+"""Performance metrics, the general comparison table, and reference tables (Fu et al. 2021).
 
 Definitions over [0, T], for a signal e(t) (a component of eta_e, or |v_e|)::
 
@@ -14,9 +14,31 @@ from recorded time series (used to check the engine and for users' own data).
 Time to formation is the last time the position error |(x_e, y_e)| was above
 the threshold (NaN if it still is at the end); the saturated fraction is the
 share of time a commanded force was at or beyond its limit.
+
+Lost vessels (columns ``time_formed``, ``lost``, ``time_lost`` of
+:func:`metrics_table`): a vessel has *formed* at the first time its position
+error |(x_e, y_e)| was at most ``formation_threshold`` (0.5 m by default). It
+is *lost* if
+
+* it never formed during the run (``time_lost`` = 0 s: it never held its place),
+* after forming, its position error went beyond ``lost_threshold``
+  (``[simulation] lost_threshold``, 5 m by default: the paper's 5 m spacing, so
+  the vessel is in a neighbour's place); ``time_lost`` is the first such time,
+  even if it came back later, or
+* its run diverged (``time_lost`` = the time of divergence).
+
+``time_lost`` is NaN for a vessel that is not lost.
+
+:func:`comparison_table` is the general table for any vessels and schemes
+(IAE and RMSE per error signal and vessel, with the ranks of the schemes).
+:class:`Reference` is a table of published values to compare with; the paper's
+Table 3 is :data:`FU2021`, and :func:`table3` compares with it. A scenario file
+declares its reference in ``[reference]`` (see :mod:`shoal.scenario_files`).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -32,6 +54,10 @@ __all__ = [
     "min_pairwise_distance",
     "saturated_fraction",
     "metrics_table",
+    "comparison_table",
+    "Reference",
+    "FU2021",
+    "reference_table",
     "table3",
     "PAPER_TABLE3",
     "ERROR_SIGNALS",
@@ -99,7 +125,8 @@ def metrics_table(result: BatchResult) -> pd.DataFrame:
     peak_tau_c_*, mean_abs_tau_*, saturated_fraction_* for u, v, r;
     time_to_formation; min_distance; est_mean, est_rms, est_max_after,
     est_mean_after, est_fraction_below_after (|theta_hat - theta| in N, 'after'
-    meaning after options.transient).
+    meaning after options.transient); time_formed (s, NaN if never), lost (bool)
+    and time_lost (s, NaN if not lost): see the module docstring.
     """
     opts = result.options
     T = opts.n_steps * opts.dt
@@ -137,6 +164,16 @@ def metrics_table(result: BatchResult) -> pd.DataFrame:
             row["est_fraction_below_after"] = (
                 a[f["time_est_below"]] / after if after > 0 else np.nan
             )
+            formed, left = a[f["time_formed"]], a[f["time_left"]]
+            row["time_formed"] = formed if formed >= 0 else np.nan
+            if result.diverged[i]:
+                time_lost = float(result.failure[i, 0])
+            elif not formed >= 0:
+                time_lost = 0.0  # never formed
+            else:
+                time_lost = left if left >= 0 else np.nan
+            row["lost"] = bool(result.diverged[i] or not formed >= 0 or left >= 0)
+            row["time_lost"] = time_lost
             rows.append(row)
     return pd.DataFrame(rows)
 
@@ -165,35 +202,166 @@ PAPER_TABLE3: dict[tuple[str, str], tuple[float, float, float, float]] = {
 PAPER_SCHEMES = ("SC-ESO", "ESO", "HGO", "none")
 
 
+SIGNALS = ("x", "y", "psi", "ve")
+"""The error signals of the tables: x_e, y_e (m), psi_e (rad) and |v_e| (m/s)."""
+
+
+def error_name(signal: str, vessel: int) -> str:
+    """The paper's name of a signal of one vessel: x_e1, y_e2, psi_e3, |v_e4|."""
+    return f"|v_e{vessel}|" if signal == "ve" else f"{signal}_e{vessel}"
+
+
+def _order(values: dict[str, float]) -> list[str]:
+    """Scheme names with a finite value, best (lowest) first; ties keep the given order."""
+    finite = {s: v for s, v in values.items() if np.isfinite(v)}
+    return sorted(finite, key=finite.get)
+
+
+def comparison_table(mt: pd.DataFrame, rmse: str = "integral") -> pd.DataFrame:
+    """The general comparison of any schemes over any vessels.
+
+    One row per (error signal, vessel, method): signal (x, y, psi, ve), vessel
+    (1-based), error (x_e1, ..., |v_e1|), method ("IAE" or "RMSE (integral)" /
+    "RMSE (mean)", see the module docstring; units m s, rad s, m for IAE and m,
+    rad, m/s for the RMSE), then for each scheme of ``mt`` (in its order) its
+    value and ``rank SCHEME`` (1 = lowest; NaN for a diverged run), then
+    ``order`` (the schemes best first, " < " between) and ``best``. ``mt`` is a
+    :func:`metrics_table`; the values are its ``iae_*`` and ``rmse_{rmse}_*``.
+    """
+    if rmse not in ("integral", "mean"):
+        raise ValueError(f"rmse must be 'integral' or 'mean', got {rmse!r}")
+    schemes = list(dict.fromkeys(mt["scheme"]))
+    vessels = sorted(set(int(v) for v in mt["vessel"]))
+    by = {(r["scheme"], int(r["vessel"])): r for r in mt.to_dict("records")}
+    rows = []
+    for sig in SIGNALS:
+        for vessel in vessels:
+            for method, col in (("IAE", f"iae_{sig}"), (f"RMSE ({rmse})", f"rmse_{rmse}_{sig}")):
+                values = {}
+                for s in schemes:
+                    r = by.get((s, vessel))
+                    ok = r is not None and not r["diverged"]
+                    values[s] = float(r[col]) if ok else np.nan
+                order = _order(values)
+                row = {"signal": sig, "vessel": vessel, "error": error_name(sig, vessel)}
+                row["method"] = method
+                row.update(values)
+                for s in schemes:
+                    row[f"rank {s}"] = order.index(s) + 1 if s in order else np.nan
+                row["order"] = " < ".join(order)
+                row["best"] = order[0] if order else ""
+                rows.append(row)
+    return pd.DataFrame(rows)
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Published (or the user's own) values to compare a run with.
+
+    Attributes:
+        title: what the values are, e.g. "Fu et al. 2021, Table 3".
+        schemes: the scheme names the values belong to, in the order of ``values``.
+        rows: (signal, vessel, method, values) per row: signal in x, y, psi, ve;
+            vessel 1-based; method "IAE" or "RMSE"; one value per scheme.
+        label: the word for the reference in column names ("paper" for the paper).
+        claims: "fu2021" where the paper's claim checks apply (shoal.report), else None.
+        best_rows: how many rows the first scheme is lowest in, as the reference states
+            (None: count them from ``rows``).
+    """
+
+    title: str
+    schemes: tuple[str, ...]
+    rows: tuple[tuple[str, int, str, tuple[float, ...]], ...]
+    label: str = "reference"
+    claims: str | None = None
+    best_rows: int | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "schemes", tuple(self.schemes))
+        rows = tuple((s, int(v), m, tuple(float(x) for x in vals)) for s, v, m, vals in self.rows)
+        object.__setattr__(self, "rows", rows)
+        for sig, vessel, method, vals in rows:
+            if sig not in SIGNALS or method not in ("IAE", "RMSE") or vessel < 1:
+                raise ValueError(f"reference row ({sig}, {vessel}, {method}): bad signal/method")
+            if len(vals) != len(self.schemes):
+                raise ValueError(
+                    f"reference row {error_name(sig, vessel)} {method}: {len(vals)} values "
+                    f"for {len(self.schemes)} schemes"
+                )
+
+    def describe(self) -> dict:
+        """The reference as plain data (for provenance)."""
+        return {
+            "title": self.title,
+            "schemes": list(self.schemes),
+            "label": self.label,
+            "claims": self.claims,
+            "best_rows": self.best_rows,
+            "rows": [
+                {"signal": s, "vessel": v, "method": m, "values": list(x)}
+                for s, v, m, x in self.rows
+            ],
+        }
+
+
+def _paper_rows():
+    for (err, method), values in PAPER_TABLE3.items():
+        sig = {"y": "y", "x": "x", "|": "ve"}[err[0]]
+        yield sig, int(err.strip("|")[-1]), method, values
+
+
+FU2021 = Reference(
+    title="Fu et al. 2021, Table 3",
+    schemes=PAPER_SCHEMES,
+    rows=tuple(_paper_rows()),
+    label="paper",
+    claims="fu2021",
+    best_rows=16,
+)
+"""The paper's Table 3 and claim checks: what ``[reference] paper = "fu2021"`` declares."""
+
+
+def reference_table(
+    result: BatchResult | pd.DataFrame, reference: Reference, rmse: str = "integral"
+) -> pd.DataFrame:
+    """Our values beside a reference's, one row per row of the reference.
+
+    Columns: error, method, then for each scheme of the reference our value
+    (NaN where the scheme did not run or diverged) and ``"{label} {scheme}"``;
+    ``"{first} vs {label}"`` (our first scheme's relative difference), ``"ours
+    order"``, ``"{label} order"`` (best first) and ``"{first} best"`` (whether
+    our first scheme is the lowest of ours). ``result`` is a BatchResult or a
+    :func:`metrics_table`; ``rmse`` picks "integral" (sqrt(ISE)) or "mean".
+    """
+    mt = metrics_table(result) if isinstance(result, BatchResult) else result
+    label, first = reference.label, reference.schemes[0]
+    rows = []
+    for sig, vessel, method, ref in reference.rows:
+        col = f"iae_{sig}" if method == "IAE" else f"rmse_{rmse}_{sig}"
+        row = {"error": error_name(sig, vessel)}
+        row["method"] = method if method == "IAE" else f"RMSE ({rmse})"
+        ours = {}
+        for k, scheme in enumerate(reference.schemes):
+            sel = mt[(mt["scheme"] == scheme) & (mt["vessel"] == vessel)]
+            ok = len(sel) and not bool(sel["diverged"].iloc[0])
+            ours[scheme] = float(sel[col].iloc[0]) if ok else np.nan
+            row[scheme] = ours[scheme]
+            row[f"{label} {scheme}"] = ref[k]
+        row[f"{first} vs {label}"] = ours[first] / ref[0] - 1 if ref[0] else np.nan
+        order = _order(ours)
+        row["ours order"] = " < ".join(order)
+        row[f"{label} order"] = " < ".join(_order(dict(zip(reference.schemes, ref, strict=True))))
+        row[f"{first} best"] = bool(order) and order[0] == first
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
 def table3(result: BatchResult, rmse: str = "integral") -> pd.DataFrame:
-    """Our Table 3 beside the paper's.
+    """Our Table 3 beside the paper's (:func:`reference_table` with :data:`FU2021`).
 
     One row per (error, method) as in the paper; for each of the four schemes
     our value and the paper's, the relative difference of SC-ESO from the
     paper, and the ordering of the schemes in our row and the paper's (best
     first). ``rmse`` picks "integral" (sqrt(ISE), fits the paper) or "mean".
     """
-    mt = metrics_table(result)
-    present = [s for s in PAPER_SCHEMES if s in set(mt["scheme"])]
-    rows = []
-    for (err, method), paper in PAPER_TABLE3.items():
-        sig = {"y": "y", "x": "x", "|": "ve"}[err[0]]
-        vessel = int(err.strip("|")[-1])
-        col = f"iae_{sig}" if method == "IAE" else f"rmse_{rmse}_{sig}"
-        row = {"error": err, "method": method if method == "IAE" else f"RMSE ({rmse})"}
-        ours = {}
-        for k, scheme in enumerate(PAPER_SCHEMES):
-            sel = mt[(mt["scheme"] == scheme) & (mt["vessel"] == vessel)]
-            value = float(sel[col].iloc[0]) if len(sel) else np.nan
-            ours[scheme] = value
-            row[scheme] = value
-            row[f"paper {scheme}"] = paper[k]
-        row["SC-ESO vs paper"] = ours["SC-ESO"] / paper[0] - 1 if "SC-ESO" in present else np.nan
-        finite = {s: v for s, v in ours.items() if np.isfinite(v)}
-        row["ours order"] = " < ".join(sorted(finite, key=finite.get))
-        row["paper order"] = " < ".join(
-            s for _, s in sorted(zip(paper, PAPER_SCHEMES, strict=True))
-        )
-        row["SC-ESO best"] = bool(finite) and min(finite, key=finite.get) == "SC-ESO"
-        rows.append(row)
-    return pd.DataFrame(rows)
+    return reference_table(result, FU2021, rmse)

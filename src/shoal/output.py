@@ -23,7 +23,7 @@ import numpy as np
 import xarray as xr
 
 from . import safety
-from .metrics import metrics_table, table3
+from .metrics import FU2021, metrics_table, reference_table
 from .simulation import CHANNELS, BatchResult
 
 if TYPE_CHECKING:
@@ -186,7 +186,7 @@ class Results:
         folder: the folder.
         dataset: the time series (``timeseries.nc``), or None if nothing was recorded.
         metrics: ``metrics.csv`` as a DataFrame.
-        table3: ``table3.csv`` as a DataFrame, or None (not the paper's four schemes).
+        table3: ``table3.csv`` (the reference table) as a DataFrame, or None (no reference).
         provenance: ``provenance.json``.
     """
 
@@ -262,8 +262,9 @@ def write_results(
     *,
     lock: bool = True,
 ) -> Path:
-    """Write ``timeseries.nc``, ``metrics.csv``, ``metrics.json``, ``table3.md`` (when the
-    paper's four schemes are present), ``provenance.json`` and shoal's marker
+    """Write ``timeseries.nc``, ``metrics.csv``, ``metrics.json``, ``table3.md`` and
+    ``table3.csv`` (the scenario's reference table, when it declares one; without a
+    scenario, the paper's Table 3 when its four schemes ran), ``provenance.json`` and shoal's marker
     (:data:`shoal.safety.MARKER`) into ``folder``.
 
     Everything goes to a temporary sibling folder first and is renamed into
@@ -284,9 +285,15 @@ def write_results(
         (tmp / "metrics.json").write_text(
             json.dumps(_jsonable(mt.to_dict(orient="records")), indent=1)
         )
-        labels = {r.label for r in result.runs}
-        if {"SC-ESO", "ESO", "HGO", "none"} <= labels:
-            t3 = table3(result)
+        # the reference table only where the scenario declares one (without a
+        # scenario, from Python: the paper's Table 3 when its four schemes ran)
+        if scenario is not None:
+            reference = getattr(scenario, "reference", None)
+        else:
+            labels = {r.label for r in result.runs}
+            reference = FU2021 if set(FU2021.schemes) <= labels else None
+        if reference is not None:
+            t3 = reference_table(mt, reference)
             (tmp / "table3.md").write_text(markdown_table(t3))
             t3.to_csv(tmp / "table3.csv", index=False)
         (tmp / "provenance.json").write_text(

@@ -22,7 +22,8 @@ default filled in)::
 
     [simulation]                       # dt, t_end (default: the path's duration),
     dt = 0.01                          # record_interval, formation_threshold, transient,
-    t_end = "100 pi"                   # estimation_threshold, [simulation.divergence]
+    t_end = "100 pi"                   # estimation_threshold, lost_threshold (m, 5),
+                                       # [simulation.divergence]
 
     [path]                             # the virtual leader
     start = [0, 50, 0]                 # x (m), y (m), psi (rad)
@@ -53,6 +54,10 @@ default filled in)::
     [hgo]                              # gain (Y, 1/s)
     [controller]                       # kp, kq, k (a number or three)
     [sc]                               # SC function: w, p (a number or three), 0 < w < p
+    [reference]                        # optional: what the results are compared with:
+    paper = "fu2021"                   # the paper's Table 3 and claim checks, or one's own:
+    # title = "..."; schemes = ["SC-ESO", "ESO"]; [[reference.rows]] with signal (x, y,
+    # psi, ve), vessel, method (IAE, RMSE) and values (one per scheme, in that order)
 
 Numbers may be written as TOML numbers or as strings with ``pi`` or ``deg``:
 ``"40 pi"``, ``"-pi/2"``, ``"1 deg"`` (degrees are converted to radians).
@@ -318,6 +323,9 @@ class SimulationSpec(_Model):
     formation_threshold: Positive = 0.5
     transient: NonNegative = 100.0
     estimation_threshold: Positive = 0.02
+    # m: a vessel that formed and then went this far from its place has lost the
+    # formation (shoal.metrics: 5 m, the paper's spacing, is a neighbour's place)
+    lost_threshold: Positive = 5.0
     divergence: DivergenceSpec = DivergenceSpec()
 
 
@@ -543,6 +551,28 @@ SchemeRef = _either(
 )
 
 
+class ReferenceRowSpec(_Model):
+    """One row of a reference table: a signal of one vessel, a method, a value per scheme."""
+
+    signal: Literal["x", "y", "psi", "ve"]
+    vessel: Annotated[int, Field(ge=1, le=10_000)]
+    method: Literal["IAE", "RMSE"]
+    values: Annotated[list[_bounded()], Field(min_length=1)]
+
+
+class ReferenceSpec(_Model):
+    """[reference]: values to compare the results with (:class:`shoal.metrics.Reference`).
+
+    ``paper = "fu2021"``: the paper's Table 3 and its claim checks. Or one's own
+    table: a ``title``, the ``schemes`` the values belong to, and ``rows``.
+    """
+
+    paper: Literal["fu2021"] | None = None
+    title: str = ""
+    schemes: list[str] | None = None
+    rows: list[ReferenceRowSpec] = []
+
+
 class ScenarioFile(_Model):
     """A whole scenario file (see the module docstring for the layout)."""
 
@@ -573,6 +603,7 @@ class ScenarioFile(_Model):
     hgo: HgoSpec = HgoSpec()
     controller: ControllerSpec = ControllerSpec()
     sc: ScSpec = ScSpec()
+    reference: ReferenceSpec | None = None
 
 
 # ---------------------------------------------------------------------------
@@ -1037,6 +1068,7 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
         "this initial position",
         problems,
     )
+    _check_reference(spec, problems)
 
     if problems.items:
         raise ScenarioFileError(source, problems.items)
@@ -1077,6 +1109,7 @@ def _build(spec: ScenarioFile, path: LeaderPath, t_end: float, vessels: list[dic
         transient=sim.transient,
         estimation_threshold=sim.estimation_threshold,
         divergence=DivergenceCriteria(**sim.divergence.model_dump()),
+        lost_threshold=sim.lost_threshold,
     )
     baseline = BaselineReading(spec.baseline)
     eso, gains_label = _eso(spec.eso)
@@ -1129,6 +1162,73 @@ def _build(spec: ScenarioFile, path: LeaderPath, t_end: float, vessels: list[dic
         cbar=CbarReading[spec.cbar.upper()],
         description=spec.description,
         choices=choices,
+        reference=reference_of(spec, spec.name),
+    )
+
+
+def _scheme_names(spec: ScenarioFile) -> list[str]:
+    return [ref if isinstance(ref, str) else ref.name for ref in spec.schemes]
+
+
+def _check_reference(spec: ScenarioFile, problems: _Problems) -> None:
+    """[reference]: the paper's, or rows whose vessels and schemes this scenario has."""
+    ref = spec.reference
+    if ref is None:
+        return
+    if ref.paper is not None:
+        if ref.rows or ref.schemes is not None or ref.title:
+            problems.add(
+                "reference",
+                'paper = "fu2021" brings its own title, schemes and rows; expected either '
+                "paper or title/schemes/rows",
+            )
+        return
+    if not ref.rows or not ref.schemes:
+        problems.add(
+            "reference",
+            'expected paper = "fu2021", or schemes = [...] and [[reference.rows]] '
+            "(signal, vessel, method, values)",
+        )
+        return
+    names = _scheme_names(spec)
+    for i, name in enumerate(ref.schemes):
+        if name not in names:
+            problems.add(
+                f"reference.schemes.{i + 1}",
+                f"scheme {clip_text(repr(name))} is not in this scenario's schemes; expected "
+                f"one of {clip_text(', '.join(names), 200)}",
+            )
+    if len(set(ref.schemes)) != len(ref.schemes):
+        problems.add("reference.schemes", "a scheme is named twice; expected each once")
+    for i, row in enumerate(ref.rows):
+        at = f"reference.rows.{i + 1}"
+        if row.vessel > len(spec.vessels):
+            problems.add(
+                f"{at}.vessel",
+                f"vessel {row.vessel}, but this scenario has {len(spec.vessels)}; expected "
+                f"1 to {len(spec.vessels)}",
+            )
+        if len(row.values) != len(ref.schemes):
+            problems.add(
+                f"{at}.values",
+                f"{len(row.values)} values for {len(ref.schemes)} schemes; expected one "
+                "per scheme of reference.schemes, in that order",
+            )
+
+
+def reference_of(spec: ScenarioFile, name: str):
+    """The :class:`shoal.metrics.Reference` that ``spec`` declares (checked), or None."""
+    from .metrics import FU2021, Reference
+
+    ref = spec.reference
+    if ref is None:
+        return None
+    if ref.paper == "fu2021":
+        return FU2021
+    return Reference(
+        title=ref.title or f"the reference of {name}",
+        schemes=tuple(ref.schemes),
+        rows=tuple((r.signal, r.vessel, r.method, tuple(r.values)) for r in ref.rows),
     )
 
 

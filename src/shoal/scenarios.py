@@ -13,6 +13,7 @@ import enum
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -116,6 +117,8 @@ class Scenario:
         cbar: the Cbar reading of the nominal model.
         description: free text.
         choices: the modelling choices the numbers depend on (for reports).
+        reference: a :class:`shoal.metrics.Reference` to compare the results with
+            (the paper's Table 3 and claim checks for the paper), or None.
     """
 
     name: str
@@ -126,6 +129,7 @@ class Scenario:
     cbar: CbarReading = CbarReading.KINEMATIC
     description: str = ""
     choices: dict = field(default_factory=dict)
+    reference: Any = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "vessels", tuple(self.vessels))
@@ -216,6 +220,8 @@ def paper_scenario(
         cbar: the Cbar reading ("kinematic" default, or "full").
         options: simulation options (default dt 0.01 s, 100 pi s).
     """
+    from .metrics import FU2021
+
     baseline = BaselineReading(baseline)
     if isinstance(eso_gains, str | EsoGains):
         eso_gains = EsoGains(eso_gains)
@@ -266,6 +272,7 @@ def paper_scenario(
             "a virtual leader on the U path, SC-ESO against ESO, HGO and no observer."
         ),
         choices=choices,
+        reference=FU2021,
     )
 
 
@@ -306,6 +313,7 @@ def describe_scenario(scenario: Scenario) -> dict:
         "options": asdict(scenario.options),
         "cbar": scenario.cbar.name.lower(),
         "choices": scenario.choices,
+        "reference": scenario.reference.describe() if scenario.reference is not None else None,
     }
 
 

@@ -93,6 +93,7 @@ METRIC_FIELDS: tuple[str, ...] = (
     "iae_est", "ise_est", "max_est_after", "int_est_after",
     "peak_tau_c_u", "peak_tau_c_v", "peak_tau_c_r",
     "min_distance", "iae_pos", "time_est_below", "time_after",
+    "time_formed", "time_left",
 )  # fmt: skip
 """Per-vessel accumulators of the kernel (raw integrals, peaks and times; see metrics)."""
 N_METRICS = len(METRIC_FIELDS)
@@ -101,7 +102,8 @@ _MI = {name: i for i, name in enumerate(METRIC_FIELDS)}
 # settings vector layout
 _S_DT, _S_NSTEPS, _S_REC, _S_FORM, _S_TRANS, _S_EST = range(6)
 _S_MAXSPEED, _S_MAXYAW, _S_MAXPOS, _S_MAXOBS = range(6, 10)
-_N_SETTINGS = 10
+_S_LOST = 10
+_N_SETTINGS = 11
 
 MAX_STEPS = 100_000_000
 """Most RK4 steps a run may take (t_end / dt): about a minute of engine time per vessel."""
@@ -219,6 +221,8 @@ class SimulationOptions:
         estimation_threshold: |theta_hat - theta| (N) counted as a good estimate.
         divergence: :class:`DivergenceCriteria`.
         threads: worker threads (None: all cores).
+        lost_threshold: position-error norm (m) beyond which a vessel that had formed
+            counts as having lost the formation (:func:`shoal.metrics.metrics_table`).
     """
 
     dt: float = 0.01
@@ -229,8 +233,11 @@ class SimulationOptions:
     estimation_threshold: float = 0.02
     divergence: DivergenceCriteria = field(default_factory=DivergenceCriteria)
     threads: int | None = None
+    lost_threshold: float = 5.0
 
     def __post_init__(self) -> None:
+        if not (self.lost_threshold > 0):
+            raise ValueError(f"lost_threshold must be positive (m), got {self.lost_threshold}")
         if not (self.dt > 0 and math.isfinite(self.dt)):
             raise ValueError(f"dt must be a positive step in seconds, got {self.dt}")
         if not (self.t_end > 0 and math.isfinite(self.t_end)):
@@ -272,7 +279,7 @@ class SimulationOptions:
             [
                 self.dt, self.n_steps, self.record_every, self.formation_threshold,
                 self.transient, self.estimation_threshold, d.max_speed, d.max_yaw_rate,
-                d.max_position_error, d.max_observer_state,
+                d.max_position_error, d.max_observer_state, self.lost_threshold,
             ]
         )  # fmt: skip
 
@@ -470,6 +477,13 @@ def _accumulate(o, a, lim, t, weight, settings):
     a[26] += weight * pos
     if pos > settings[_S_FORM]:
         a[17] = t
+    # time_formed: first time within the formation threshold; time_left: first time
+    # after that beyond the lost threshold (-1 until it happens; see metrics.metrics_table)
+    if a[29] < 0.0:
+        if pos <= settings[_S_FORM]:
+            a[29] = t
+    elif a[30] < 0.0 and pos > settings[_S_LOST]:
+        a[30] = t
     for j in range(3):
         tj = o[18 + j]
         a[8 + j] = max(a[8 + j], abs(tj))
@@ -558,6 +572,8 @@ def _simulate_vessel(fns, n_obs, vd, x0, settings, rec, acc, xy, fail_row):
     out = np.empty(N_CHANNELS)
     for k in range(acc.shape[0]):
         acc[k] = 0.0
+    acc[29] = -1.0  # time_formed, time_left: not yet
+    acc[30] = -1.0
     h2 = 0.5 * dt
     h6 = dt / 6.0
     r_i = 0
