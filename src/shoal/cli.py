@@ -3,9 +3,13 @@
 Commands (``shoal COMMAND --help`` for each):
 
 * ``shoal run [FILE]``: run a scenario file (default: the paper's,
-  ``scenarios/paper.toml``) and write a results folder; for the paper's four
-  schemes, Table 3 beside the paper's, the checks of the paper's claims and
-  the summary of the three baseline readings;
+  ``scenarios/paper.toml``) and write a results folder. It prints the
+  comparison of every scheme over every vessel (IAE/RMSE and ranks) and the
+  lost vessels; where the file declares a ``[reference]``, the table beside it
+  (the paper's Table 3 for ``paper.toml``) and, for the paper's reference, the
+  checks of the paper's claims; for the paper's four schemes, the summary of
+  the three baseline readings. The tables fit 100 columns (``--wide``: one row
+  per error, up to 200 columns);
 * ``shoal validate FILE``, ``shoal show FILE``, ``shoal scenarios``;
 * ``shoal plot RESULTS``, ``shoal report RESULTS``, ``shoal animate RESULTS``.
 
@@ -207,15 +211,23 @@ def run(
         typer.Option(help="ESO gains: 'bandwidth', 'printed' (0.9,3,8.9) or 'l1,l2,l3'."),
     ] = None,
     eso_bandwidth: Annotated[
-        float | None, typer.Option(help="w0 of the bandwidth gains (rad/s) (paper: 3).")
+        float | None,
+        typer.Option(help="w0 of the bandwidth gains (rad/s); shoal's default 3, not the paper's."),
     ] = None,
     tau_max: Annotated[
         str | None,
         typer.Option(help="Actuator limits 'tau_u,tau_v,tau_r' (N, N, N m), every vessel."),
     ] = None,
-    hgo_gain: Annotated[float | None, typer.Option(help="HGO gain Y (1/s) (paper: 3).")] = None,
+    hgo_gain: Annotated[
+        float | None,
+        typer.Option(help="HGO gain Y (1/s); shoal's default 3 (the paper gives none)."),
+    ] = None,
     plant_scale: Annotated[
-        float | None, typer.Option(help="Plant = scale x nominal, every vessel (paper: 1.05).")
+        float | None,
+        typer.Option(
+            help="Plant = scale x nominal, every vessel; shoal's default 1.05 (the paper "
+            "says '5% error', no value)."
+        ),
     ] = None,
     cbar: Annotated[str | None, typer.Option(help="Cbar reading: kinematic or full.")] = None,
     dt: Annotated[float | None, typer.Option(help="RK4 step (s) (paper: 0.01).")] = None,
@@ -230,8 +242,15 @@ def run(
     threads: Annotated[int | None, typer.Option(help="Worker threads (default all).")] = None,
     plot: Annotated[bool, typer.Option(help="Also write the figures (shoal plot).")] = False,
     report: Annotated[bool, typer.Option(help="Also write report.html (shoal report).")] = False,
+    wide: Annotated[
+        bool,
+        typer.Option("--wide", help="Wide tables: one row per error, IAE and RMSE side by side."),
+    ] = False,
 ) -> None:
-    """Run a scenario file: every scheme, metrics, Table 3 and claim checks, a results folder.
+    """Run a scenario file: every scheme, the comparison tables, lost vessels, a results folder.
+
+    Table 3 and the claim checks appear only where the file declares a
+    [reference] (paper.toml declares the paper's).
 
     Without FILE it runs the paper's scenario (scenarios/paper.toml). The options
     override the file's values.
@@ -284,17 +303,25 @@ def run(
             held.enter_context(folder_lock(folder))
         except OutputTargetError as exc:
             raise _bad_input(str(exc)) from None
-        _run_and_write(
-            scenario, spec, path, options, overrides, folder, t_load, all_readings, plot, report
-        )
+        width = console.width
+        # narrow (100 columns) unless --wide; a terminal keeps its own width
+        if not console.is_terminal:
+            console.width = 200 if wide else 100
+        try:
+            _run_and_write(
+                scenario, spec, path, options, overrides, folder, t_load, all_readings, plot,
+                report, wide,
+            )  # fmt: skip
+        finally:
+            console.width = width
 
 
 def _run_and_write(
-    scenario, spec, path, options, overrides, folder, t_load, all_readings, plot, report
+    scenario, spec, path, options, overrides, folder, t_load, all_readings, plot, report, wide
 ) -> None:
     """The body of `shoal run` once the output folder is checked and locked."""
-    from .metrics import metrics_table, table3
-    from .output import write_results
+    from .metrics import metrics_table, reference_table
+    from .output import provenance, write_results
     from .safety import OutputTargetError
     from .scenario_files import dump_spec
 
@@ -320,9 +347,23 @@ def _run_and_write(
 
     paper_set = _is_paper_set(scenario)
     mt = metrics_table(result)
-    if paper_set:
-        _print_table3(table3(result), spec.baseline)
-    _print_checks(mt, result)
+    for table in comparison_tables(mt, wide):
+        console.print(table)
+    console.print(vessel_table(mt))
+    for line in lost_lines(mt):
+        console.print(f"[red]LOST[/red] {plain(line)}")
+    reference = scenario.reference
+    if reference is not None:
+        t3 = reference_table(mt, reference)
+        for table in reference_tables(t3, reference, spec.baseline, wide):
+            console.print(table)
+        if reference.claims == "fu2021":
+            from .output import Results
+            from .report import claim_checks
+
+            # the report's checks, on the same numbers: one definition, one rounding
+            prov = provenance(result, scenario)
+            _print_claims(claim_checks(Results(Path(folder), None, mt, t3, prov)))
 
     t_read = 0.0
     if all_readings and paper_set:
@@ -572,56 +613,142 @@ def _fmt(v: float) -> str:
     return f"{v:.4g}"
 
 
-def _pct(v: float) -> str:
-    return f"{100 * v:.0f}%" if np.isfinite(v) else "-"
+def _cell(value: float, rank: float) -> str:
+    return _fmt(value) + (f" ({int(rank)})" if np.isfinite(rank) else "")
 
 
-def _print_table3(t3, reading: str) -> None:
-    table = Table(title=f"Table 3: ours / paper (baseline reading: {plain(reading)})")
+def comparison_tables(mt, wide: bool = False, rmse: str = "integral") -> list[Table]:
+    """Rich tables of :func:`shoal.metrics.comparison_table`, for any schemes and vessels.
+
+    Narrow (default, fits 100 columns for 4 schemes): one row per error and
+    method, a column per scheme with its value and rank (1 = lowest). Wide: one
+    row per error, IAE and RMSE side by side per scheme, and the orders.
+    """
+    from .metrics import comparison_table
+
+    ct = comparison_table(mt, rmse)
+    schemes = list(dict.fromkeys(mt["scheme"]))
+    title = (
+        f"Comparison of {len(schemes)} schemes over {mt['vessel'].nunique()} vessels: IAE and "
+        f"RMSE ({rmse}) of x_e, y_e (m), psi_e (rad), |v_e| (m/s); (rank), 1 = lowest"
+    )
+    table = Table(title=title)
+    if not wide:
+        table.add_column("error")
+        table.add_column("method")
+        for name in schemes:
+            table.add_column(plain(name), justify="right")
+        table.add_column("best")
+        for r in ct.to_dict("records"):
+            table.add_row(
+                plain(r["error"]),
+                "IAE" if r["method"] == "IAE" else "RMSE",
+                *[_cell(r[n], r[f"rank {n}"]) for n in schemes],
+                plain(r["best"]) or "-",
+            )
+        return [table]
+    table.add_column("error")
+    for name in schemes:
+        table.add_column(f"{plain(name)} IAE / RMSE", justify="right")
+    table.add_column("order (IAE)")
+    table.add_column("order (RMSE)")
+    recs = ct.to_dict("records")
+    for iae, rms in zip(recs[::2], recs[1::2], strict=True):
+        table.add_row(
+            plain(iae["error"]),
+            *[f"{_cell(iae[n], iae[f'rank {n}'])} / {_cell(rms[n], rms[f'rank {n}'])}"
+              for n in schemes],
+            plain(iae["order"]), plain(rms["order"]),
+        )  # fmt: skip
+    return [table]
+
+
+def vessel_table(mt) -> Table:
+    """Per scheme and vessel: peak commanded force, saturation, formation, distance, lost."""
+    table = Table(title="Per vessel (tau_c: commanded, before the actuator clip)")
+    for col in ("scheme", "vessel", "peak |tau_c| u/v/r", "limit", "saturated u/v/r",
+                "formed (s)", "min dist (m)", "lost"):  # fmt: skip
+        table.add_column(col)
+    for r in mt.to_dict("records"):
+        peak = "/".join(f"{r[f'peak_tau_c_{c}']:.3g}" for c in "uvr")
+        lim = "/".join(_fmt(r[f"tau_max_{c}"]) for c in "uvr")
+        sat = "/".join(saturated_text(r[f"saturated_fraction_{c}"]) for c in "uvr")
+        lost = f"[red]at {_fmt(r['time_lost'])} s[/red]" if r["lost"] else "no"
+        table.add_row(
+            plain(r["scheme"]), str(r["vessel"]), peak, lim, sat,
+            _fmt(r["time_to_formation"]), _fmt(r["min_distance"]), lost,
+        )  # fmt: skip
+    return table
+
+
+def saturated_text(fraction: float) -> str:
+    """A saturated fraction as shown everywhere (terminal and report): a percentage, 1 decimal."""
+    from .report import saturated_text as text
+
+    return text(fraction)
+
+
+def lost_lines(mt) -> list[str]:
+    """One line per lost vessel: scheme, vessel, when and why (see shoal.metrics)."""
+    out = []
+    for r in mt.to_dict("records"):
+        if not r["lost"]:
+            continue
+        if r["diverged"]:
+            why = "its run diverged"
+        elif not np.isfinite(r["time_formed"]):
+            why = "it never came within the formation threshold"
+        else:
+            why = f"it left its place after forming at {_fmt(r['time_formed'])} s"
+        out.append(
+            f"scheme {r['scheme']} vessel {r['vessel']}: lost at {_fmt(r['time_lost'])} s ({why})"
+        )
+    return out
+
+
+def reference_tables(t3, reference, reading: str, wide: bool = False) -> list[Table]:
+    """Rich tables of our values beside the reference's (the paper's Table 3 for paper.toml)."""
+    label, first = reference.label, reference.schemes[0]
+    schemes = list(reference.schemes)
+    name = "Table 3" if reference.claims == "fu2021" else plain(reference.title)
+    table = Table(title=f"{name}: ours / {label} (baseline reading: {plain(reading)})")
     table.add_column("error")
     table.add_column("method")
-    for s in ("SC-ESO", "ESO", "HGO", "none"):
-        table.add_column(s, justify="right")
-    table.add_column("SC-ESO vs paper", justify="right")
-    table.add_column("ordering ours | paper")
-    schemes = ("SC-ESO", "ESO", "HGO", "none")
+    for s in schemes:
+        table.add_column(plain(s), justify="right")
+    table.add_column(f"{plain(first)} vs {label}", justify="right")
+    table.add_column(f"order ours | {label}" if wide else "order ours")
     for _, values in t3.iterrows():
-        rel = values["SC-ESO vs paper"]
+        rel = values[f"{first} vs {label}"]
+        order = values["ours order"]
+        if wide:
+            order = f"{order} | {values[f'{label} order']}"
         table.add_row(
             plain(values["error"]),
-            plain(values["method"]),
-            *[f"{_fmt(values[s])} / {_fmt(values['paper ' + s])}" for s in schemes],
+            plain("IAE" if values["method"] == "IAE" else "RMSE"),
+            *[f"{_fmt(values[s])} / {_fmt(values[f'{label} ' + s])}" for s in schemes],
             f"{rel:+.1%}" if np.isfinite(rel) else "-",
-            plain(f"{values['ours order']} | {values['paper order']}"),
+            plain(order),
         )
-    console.print(table)
-    best = int(t3["SC-ESO best"].sum())
-    console.print(f"SC-ESO lowest in {best} of {len(t3)} rows (paper: 16 of 18).")
-
-
-def _print_checks(mt, result) -> None:
-    table = Table(title="Checks of the paper's claims (READING.md item 12)")
-    for col in ("scheme", "vessel", "peak |tau| u/v/r (limit)", "saturated %", "t formation (s)",
-                "min dist (m)", "est. err < 0.02 N after 100 s"):  # fmt: skip
-        table.add_column(col)
-    for row in mt.itertuples(index=False):
-        r = row._asdict()
-        peak = "/".join(_fmt(r[f"peak_tau_{c}"]) for c in "uvr")
-        lim = "/".join(_fmt(r[f"tau_max_{c}"]) for c in "uvr")
-        sat = "/".join(f"{100 * r[f'saturated_fraction_{c}']:.0f}" for c in "uvr")
-        table.add_row(
-            plain(r["scheme"]), str(r["vessel"]), f"{peak} ({lim})", sat,
-            _fmt(r["time_to_formation"]), _fmt(r["min_distance"]),
-            _pct(r["est_fraction_below_after"]),
-        )  # fmt: skip
-    console.print(table)
-    tau = result.channel("tau")
-    limits = np.stack([r.tau_max for r in result.runs])[:, None]
-    over = np.nanmax(np.abs(tau) - limits) if tau.size else np.nan
-    console.print(
-        "applied forces within the limits: "
-        + ("[green]yes[/green]" if not (over > 1e-12) else f"[red]no[/red] (by {over:.3g})")
+    best = int(t3[f"{first} best"].sum())
+    ref_best = reference.best_rows
+    if ref_best is None:
+        ref_best = int(sum(str(o).split(" < ")[0] == first for o in t3[f"{label} order"]))
+    note = Table.grid()
+    note.add_row(
+        f"{plain(first)} lowest in {best} of {len(t3)} rows ({label}: {ref_best} of {len(t3)})."
     )
+    return [table, note]
+
+
+def _print_claims(checks) -> None:
+    table = Table(title="Checks of the paper's claims (the same as in the report)")
+    for col in ("result", "claim", "measured"):
+        table.add_column(col)
+    for c in checks:
+        mark = {True: "[green]PASS[/green]", False: "[red]FAIL[/red]", None: "n/a"}[c.passed]
+        table.add_row(mark, plain(c.claim), plain(c.measured))
+    console.print(table)
 
 
 def _print_readings(scenario, chosen: str, options) -> None:
@@ -643,8 +770,9 @@ def _print_readings(scenario, chosen: str, options) -> None:
     labels.append(("all", "SC-ESO"))
     res = _simulate(runs, replace(options, record_interval=0), "baseline readings")
     mt = metrics_table(res)
-    table = Table(title="Baseline readings (READING.md item 7): IAE of y_e and x_e, vessels 1/2/3")
-    for col in ("reading", "scheme", "IAE y_e", "IAE x_e", "saturated % (sway)", "diverged"):
+    vessels = "/".join(str(k + 1) for k in range(len(scenario.vessels)))
+    table = Table(title=f"Baseline readings: IAE of y_e and x_e, vessels {vessels}")
+    for col in ("reading", "scheme", "IAE y_e", "IAE x_e", "saturated (sway)", "diverged"):
         table.add_column(col)
     for i, (reading, name) in enumerate(labels):
         rows = mt[mt["run"] == i]
@@ -653,7 +781,7 @@ def _print_readings(scenario, chosen: str, options) -> None:
             plain(name),
             "/".join(_fmt(v) for v in rows["iae_y"]),
             "/".join(_fmt(v) for v in rows["iae_x"]),
-            "/".join(f"{100 * v:.0f}" for v in rows["saturated_fraction_v"]),
+            "/".join(saturated_text(v) for v in rows["saturated_fraction_v"]),
             "yes" if res.diverged[i] else "no",
         )
     console.print(table)
