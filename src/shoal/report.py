@@ -5,10 +5,12 @@ elsewhere). The page needs nothing beside itself: the figures are embedded as
 base64 PNG, the style is inline, and there is no script. It holds
 
 * a summary of the run, with any divergence in red;
-* the checks of the paper's claims (READING.md item 12), each marked PASS,
-  FAIL or n/a, with what was measured (:func:`claim_checks`);
-* Table 3 beside the paper's values (when the paper's four schemes ran), and
-  the main metrics of every scheme and vessel;
+* the lost vessels (:func:`shoal.metrics.metrics_table`), in red;
+* where the scenario declares the paper's reference (``[reference] paper =
+  "fu2021"``), the checks of the paper's claims, each marked PASS, FAIL or
+  n/a, with what was measured and the tolerance in its text (:func:`claim_checks`);
+* the reference table beside ours (the paper's Table 3 for paper.toml) where
+  the scenario declares a reference, and the main metrics of every scheme and vessel;
 * the figures of :mod:`shoal.plots` (Figures 4-15 of the paper);
 * every modelling choice the numbers depend on (``Scenario.choices``);
 * the scenario as resolved and the provenance record.
@@ -29,10 +31,58 @@ from . import __version__
 from .output import Results
 from .usertext import html_text
 
-__all__ = ["Check", "claim_checks", "build_report", "write_report", "HULL_LENGTH"]
+__all__ = [
+    "Check",
+    "claim_checks",
+    "build_report",
+    "write_report",
+    "saturated_text",
+    "HULL_LENGTH",
+    "FORMATION_TIME",
+    "FORMATION_TOLERANCE",
+]
 
 HULL_LENGTH = 1.2
 """Length (m) of the paper's model ship (Table 1): closer than this, two hulls touch."""
+
+FORMATION_TIME = 75.0
+"""The paper's "formation in about 75 s" (s)."""
+FORMATION_TOLERANCE = 10.0
+"""What "about" allows (s): the last vessel forms within 75 +- 10 s."""
+
+
+def saturated_text(fraction) -> str:
+    """A saturated fraction (share of time tau_c is at or beyond a limit) as shown in the
+    terminal and the report: a percentage with one decimal, '-' when not finite."""
+    try:
+        f = float(fraction)
+    except (TypeError, ValueError):
+        return "-"
+    return f"{100 * f:.1f}%" if math.isfinite(f) else "-"
+
+
+def reference_info(results: Results) -> dict | None:
+    """The reference the results' scenario declared (provenance), or None.
+
+    A results folder from before ``[reference]`` (no such key) with a Table 3
+    counts as the paper's.
+    """
+    scen = results.provenance.get("scenario") or {}
+    if "reference" in scen:
+        return scen["reference"]
+    if results.table3 is not None:
+        from .metrics import FU2021
+
+        return FU2021.describe()
+    return None
+
+
+def _observer_of(results: Results, scheme: str) -> str | None:
+    for s in (results.provenance.get("scenario") or {}).get("schemes") or []:
+        if s.get("name") == scheme:
+            return s.get("observer")
+    return None
+
 
 CHOICE_NOTES = {
     "baseline_reading": "how the baselines ESO, HGO and none are built (READING.md item 7)",
@@ -74,7 +124,15 @@ def _fmt(v, digits=4) -> str:
 
 
 def claim_checks(results: Results, main: str | None = None) -> list[Check]:
-    """The paper's claims (READING.md item 12) checked against ``results``."""
+    """The paper's claims checked against ``results``, each with its tolerance in its text.
+
+    Only where the scenario declares the paper's reference (``[reference] paper =
+    "fu2021"``): for any other scenario the list is empty. ``main`` is the
+    scheme of the per-scheme claims (default SC-ESO, else the first).
+    """
+    ref = reference_info(results)
+    if ref is None or ref.get("claims") != "fu2021":
+        return []
     mt = results.metrics
     names = results.schemes
     div = results.diverged()
@@ -82,48 +140,51 @@ def claim_checks(results: Results, main: str | None = None) -> list[Check]:
         main = "SC-ESO" if "SC-ESO" in names else (names[0] if names else None)
     checks = []
     opts = (results.provenance.get("scenario") or {}).get("options") or {}
+    ok_main = main is not None and main in names and main not in div
 
-    # 1. formation in about 75 s
-    if main is not None and main not in div:
-        r = _rows(mt, main)
-        t = r["time_to_formation"].to_numpy(dtype=float)
-        ok = bool(np.all(np.isfinite(t)) and np.nanmax(t) <= 100.0)
-        checks.append(
-            Check(
-                f"Formation is reached in about 75 s ({main}; pass: every vessel within "
-                f"{opts.get('formation_threshold', 0.5):g} m of its place by 100 s and after)",
-                "last time outside: " + " / ".join(_fmt(x) + " s" for x in t),
-                ok,
-            )
-        )
+    # 1. formation in about 75 s: the last vessel, within the stated tolerance
+    lo, hi = FORMATION_TIME - FORMATION_TOLERANCE, FORMATION_TIME + FORMATION_TOLERANCE
+    claim = (
+        f"Formation is reached in about {FORMATION_TIME:g} s ({main}; pass: the last vessel "
+        f"within {opts.get('formation_threshold', 0.5):g} m of its place for good at "
+        f"{FORMATION_TIME:g} +- {FORMATION_TOLERANCE:g} s, i.e. {lo:g} to {hi:g} s)"
+    )
+    if ok_main:
+        t = _rows(mt, main)["time_to_formation"].to_numpy(dtype=float)
+        last = float(np.max(t)) if np.all(np.isfinite(t)) else math.nan
+        measured = "last time outside: " + " / ".join(_fmt(x) + " s" for x in t)
+        if not math.isfinite(last):
+            measured += " (a vessel never formed)"
+        checks.append(Check(claim, measured, bool(math.isfinite(last) and lo <= last <= hi)))
     else:
-        checks.append(Check("Formation is reached in about 75 s", f"{main}: diverged", False))
+        checks.append(Check(claim, f"{main}: diverged or absent", False))
 
-    # 2. applied forces within the limits
-    over = []
-    for row in mt.itertuples(index=False):
-        for ch in "uvr":
-            peak, lim = getattr(row, f"peak_tau_{ch}"), getattr(row, f"tau_max_{ch}")
-            if np.isfinite(peak) and peak > lim * (1 + 1e-12):
-                over.append(f"{row.scheme} vessel {row.vessel} {ch}: {peak:.4g} > {lim:.4g}")
-    peaks = mt[[f"peak_tau_{c}" for c in "uvr"]].to_numpy(dtype=float)
-    measured = (
-        "; ".join(over)
-        if over
-        else (
-            "peak |tau| (all schemes, vessels) u/v/r: "
-            + "/".join(_fmt(x) for x in np.nanmax(peaks, axis=0))
-            + " against limits "
-            + "/".join(_fmt(mt[f"tau_max_{c}"].max()) for c in "uvr")
-        )
+    # 2. the SC function keeps the commanded force within the limits (the applied
+    # force cannot exceed them: the plant clips it, so only tau_c can fail)
+    claim = (
+        f"The SC function keeps the commanded forces within the actuator limits ({main}; "
+        "pass: peak |tau_c| <= tau_max on every channel of every vessel)"
     )
-    checks.append(
-        Check("Applied forces never exceed the actuator limits (every scheme)", measured, not over)
-    )
+    if ok_main:
+        over = []
+        r = _rows(mt, main)
+        for row in r.to_dict("records"):
+            for ch in "uvr":
+                peak, lim = row[f"peak_tau_c_{ch}"], row[f"tau_max_{ch}"]
+                if not (peak <= lim * (1 + 1e-12)):
+                    over.append(f"vessel {row['vessel']} {ch}: {_fmt(peak)} > {_fmt(lim)}")
+        peaks = r[[f"peak_tau_c_{c}" for c in "uvr"]].to_numpy(dtype=float)
+        measured = "; ".join(over) if over else (
+            "peak |tau_c| u/v/r: " + "/".join(_fmt(x) for x in np.max(peaks, axis=0))
+            + " against limits " + "/".join(_fmt(r[f"tau_max_{c}"].min()) for c in "uvr")
+        )  # fmt: skip
+        checks.append(Check(claim, measured, not over))
+    else:
+        checks.append(Check(claim, f"{main}: diverged or absent", False))
 
     # 3. SC-ESO lowest in (nearly) every row of Table 3
     t3 = results.table3
-    if t3 is not None and len(t3):
+    if t3 is not None and len(t3) and {"SC-ESO", "ESO", "HGO", "none"} <= set(names):
         best = int(t3["SC-ESO best"].astype(str).str.lower().eq("true").sum())
         checks.append(
             Check(
@@ -150,15 +211,20 @@ def claim_checks(results: Results, main: str | None = None) -> list[Check]:
     # 4. estimation error mostly under 0.02 after the transient
     thr = opts.get("estimation_threshold", 0.02)
     transient = opts.get("transient", 100.0)
-    if main is not None and main not in div:
+    claim = (
+        f"The estimation error is mostly under {thr:g} N after the transient ({main}, "
+        f"t > {transient:g} s; pass: under it over half of the time, every vessel)"
+    )
+    if ok_main and _observer_of(results, main) == "none":
+        checks.append(Check(claim, f"{main} has no observer: nothing is estimated", None))
+    elif ok_main:
         r = _rows(mt, main)
         frac = r["est_fraction_below_after"].to_numpy(dtype=float)
         mean = r["est_mean_after"].to_numpy(dtype=float)
         if np.all(np.isfinite(frac)):
             checks.append(
                 Check(
-                    f"The estimation error is mostly under {thr:g} after the transient ({main}, "
-                    f"t > {transient:g} s; pass: under it over half of the time, every vessel)",
+                    claim,
                     "time under: "
                     + " / ".join(f"{100 * f:.0f}%" for f in frac)
                     + "; mean error "
@@ -168,13 +234,9 @@ def claim_checks(results: Results, main: str | None = None) -> list[Check]:
                 )
             )
         else:
-            checks.append(
-                Check(
-                    f"Estimation error mostly under {thr:g}",
-                    f"the run ends before {transient:g} s",
-                    None,
-                )
-            )
+            checks.append(Check(claim, f"the run ends before {transient:g} s", None))
+    else:
+        checks.append(Check(claim, f"{main}: diverged or absent", None))
 
     # 5. without observer and saturation, vessels come close to colliding
     if "none" in names and "none" not in div:
@@ -252,20 +314,21 @@ def _table(header: list[str], rows: list[list[str]], table_id: str = "", raw=Fal
     return "".join(out)
 
 
-def _table3_html(t3) -> str:
-    schemes = ("SC-ESO", "ESO", "HGO", "none")
+def _table3_html(t3, ref: dict) -> str:
+    schemes, label = list(ref["schemes"]), ref.get("label", "paper")
+    first = schemes[0]
     header = ["error", "method"]
     for s in schemes:
-        header += [f"{s} (ours)", f"{s} (paper)"]
-    header += ["SC-ESO vs paper", "our order", "paper's order"]
+        header += [f"{s} (ours)", f"{s} ({label})"]
+    header += [f"{first} vs {label}", "our order", f"{label}'s order"]
     rows = []
     for r in t3.to_dict(orient="records"):
         row = [("", _e(r["error"])), ("", _e(r["method"]))]
         for s in schemes:
-            row += [("num", _e(_fmt(r[s]))), ("num", _e(_fmt(r[f"paper {s}"])))]
-        rel = float(r["SC-ESO vs paper"])
+            row += [("num", _e(_fmt(r[s]))), ("num", _e(_fmt(r[f"{label} {s}"])))]
+        rel = float(r[f"{first} vs {label}"])
         row.append(("num", f"{rel:+.1%}" if math.isfinite(rel) else "-"))
-        row += [("", _e(r["ours order"])), ("", _e(r["paper order"]))]
+        row += [("", _e(r["ours order"])), ("", _e(r[f"{label} order"]))]
         rows.append(row)
     return _table(header, rows, "table3", raw=True)
 
@@ -284,6 +347,7 @@ def _metrics_html(mt) -> str:
         ("peak_tau_r", "peak tau_r (N m)", 3),
         ("saturated_fraction_v", "sway saturated", None),
         ("est_mean_after", "mean est. error after transient", 3),
+        ("lost", "lost", None),
     ]
     rows = []
     for r in mt.to_dict(orient="records"):
@@ -291,7 +355,11 @@ def _metrics_html(mt) -> str:
         for key, _, digits in cols:
             v = r.get(key)
             if key == "saturated_fraction_v":
-                row.append(("num", f"{100 * float(v):.1f}%" if v == v else "-"))
+                row.append(("num", _e(saturated_text(v))))
+            elif key == "lost":
+                lost = str(v).lower() == "true"
+                text = f"at {_fmt(r.get('time_lost'))} s" if lost else "no"
+                row.append(("fail" if lost else "", _e(text)))
             elif digits is None:
                 row.append(("", _e(v)))
             else:
@@ -357,6 +425,9 @@ def build_report(results: Results, scheme: str | None = None, dpi: int = 100) ->
     checks = claim_checks(results, main)
     n_pass = sum(c.passed is True for c in checks)
     n_fail = sum(c.passed is False for c in checks)
+    ref = reference_info(results)
+    mt = results.metrics
+    lost = mt[mt["lost"].astype(str).str.lower() == "true"] if "lost" in mt else mt.iloc[:0]
     opts = scen.get("options") or {}
     parts = [
         "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
@@ -371,20 +442,37 @@ def build_report(results: Results, scheme: str | None = None, dpi: int = 100) ->
         f"<li>schemes: {_e(', '.join(results.schemes))}</li>",
         f"<li>vessels: {len(scen.get('vessels', []))}; time span {_e(_fmt(opts.get('t_end')))} s, "
         f"RK4 step {_e(_fmt(opts.get('dt')))} s</li>",
-        f"<li>claims checked: {n_pass} pass, {n_fail} fail</li></ul>",
+        f"<li>claims of the paper checked: {n_pass} pass, {n_fail} fail</li>" if checks else "",
+        f"<li>lost vessels: {len(lost)}</li></ul>",
     ]
     if div:
         parts.append(
             '<div class="warn" id="diverged"><b>Diverged runs</b> (left out of the '
             "figures):<ul>" + "".join(f"<li>{_e(m)}</li>" for m in div.values()) + "</ul></div>"
         )
-    parts += ["<h2 id='claims'>Checks of the paper's claims</h2>", _checks_html(checks)]
-    if results.table3 is not None and len(results.table3):
+    if len(lost):
+        parts.append(
+            '<div class="warn" id="lost"><b>Lost vessels</b> (never formed, or beyond '
+            f"{_e(_fmt(opts.get('lost_threshold', 5.0)))} m of their place after forming, or "
+            "diverged):<ul>"
+            + "".join(
+                f"<li>{_e(r['scheme'])} vessel {_e(r['vessel'])}: lost at "
+                f"{_e(_fmt(r['time_lost']))} s</li>"
+                for r in lost.to_dict("records")
+            )
+            + "</ul></div>"
+        )
+    if checks:
+        parts += ["<h2 id='claims'>Checks of the paper's claims</h2>", _checks_html(checks)]
+    if ref is not None and results.table3 is not None and len(results.table3):
+        paper = ref.get("claims") == "fu2021"
+        title = "Table 3: ours beside the paper's" if paper else f"{ref['title']}: ours beside it"
         parts += [
-            "<h2 id='table3-section'>Table 3: ours beside the paper's</h2>",
-            "<p class='small'>IAE = integral |e| dt; RMSE as labelled (the paper's values are "
-            "its printed 'RMSE'). Orders list the schemes best first.</p>",
-            _table3_html(results.table3),
+            f"<h2 id='table3-section'>{_e(title)}</h2>",
+            "<p class='small'>IAE = integral |e| dt; RMSE as labelled"
+            + (" (the paper's values are its printed 'RMSE')" if paper else "")
+            + ". Orders list the schemes best first.</p>",
+            _table3_html(results.table3, ref),
         ]
     parts += [
         "<h2 id='metrics-section'>Metrics of every scheme and vessel</h2>",
