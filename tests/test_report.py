@@ -31,8 +31,12 @@ def report_file(paper):
 
 def test_claim_checks_of_the_paper_run(paper):
     checks = {c.claim.split(" (")[0]: c for c in claim_checks(paper)}
-    assert checks["Formation is reached in about 75 s"].passed is True
-    assert checks["Applied forces never exceed the actuator limits"].passed is True
+    # the last vessel forms at 89 s, outside 75 +- 10 s; SC-ESO commands 13 N of sway
+    # against a 10 N limit (issue 8): both checks fail, as measured
+    formed = checks["Formation is reached in about 75 s"]
+    assert formed.passed is False and "89.41 s" in formed.measured
+    force = checks["The SC function keeps the commanded forces within the actuator limits"]
+    assert force.passed is False and "vessel 2 v: 12.99 > 10" in force.measured
     assert checks["SC-ESO has the lowest IAE/RMSE in nearly every row of Table 3"].passed is True
     assert checks["Every run stays bounded"].passed is True
     # measured, not assumed: the estimation error is above 0.02 (README)
