@@ -395,3 +395,14 @@ def test_reference_table_of_the_paper_is_table3():
     t3 = reference_table(mt, FU2021)
     assert len(t3) == 18 and "SC-ESO vs paper" in t3 and "paper order" in t3
     assert HULL_LENGTH > 0
+
+
+def test_claims_print_scheme_names_as_text():
+    import shoal.cli as cli
+    from shoal.report import Check
+
+    name = "SC $\\frac{$ [/red]"
+    with cli.console.capture() as cap:
+        cli._print_claims([Check(f"Formation ({name}; pass: 75 +- 10 s)", "[bold]x", False)])
+    text = cap.get()
+    assert "[/red]" in text and "[bold]x" in text and "FAIL" in text

@@ -382,7 +382,9 @@ def test_report_command_with_figures(tiny, at_home):
     page = at_home / "r.html"
     res = runner.invoke(app, ["report", str(out), "--output", str(page), "--scheme", MATH])
     assert res.exit_code == 0, res.output
-    assert f"({MATH}; pass:" in res.output  # the claim names the scheme
+    # zigzag declares no reference: no claim checks of the paper (tests/test_tables.py
+    # checks a claim naming a scheme like this one, printed as text)
+    assert "pass:" not in res.output
     text = page.read_text(encoding="utf-8")
     _check_report(text, ["SC-ESO", RED, MATH], "zigzag", "tiny")
     titles = [v for k, v in _parse(text).attrs if k == "alt"]

@@ -249,8 +249,8 @@ def run(
 ) -> None:
     """Run a scenario file: every scheme, the comparison tables, lost vessels, a results folder.
 
-    Table 3 and the claim checks appear only where the file declares a
-    [reference] (paper.toml declares the paper's).
+    Table 3 and the claim checks appear only where the file declares a reference
+    (its reference table; paper.toml declares the paper's).
 
     Without FILE it runs the paper's scenario (scenarios/paper.toml). The options
     override the file's values.
@@ -321,7 +321,7 @@ def _run_and_write(
 ) -> None:
     """The body of `shoal run` once the output folder is checked and locked."""
     from .metrics import metrics_table, reference_table
-    from .output import provenance, write_results
+    from .output import write_results
     from .safety import OutputTargetError
     from .scenario_files import dump_spec
 
@@ -360,9 +360,15 @@ def _run_and_write(
         if reference.claims == "fu2021":
             from .output import Results
             from .report import claim_checks
+            from .scenarios import describe_scenario
 
             # the report's checks, on the same numbers: one definition, one rounding
-            prov = provenance(result, scenario)
+            diverged = {
+                r.label: result.failure_message(i)
+                for i, r in enumerate(result.runs)
+                if result.diverged[i]
+            }
+            prov = {"scenario": describe_scenario(scenario), "diverged": diverged}
             _print_claims(claim_checks(Results(Path(folder), None, mt, t3, prov)))
 
     t_read = 0.0
