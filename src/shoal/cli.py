@@ -673,8 +673,8 @@ def vessel_table(mt) -> Table:
     """Per scheme and vessel: peak commanded force, saturation, formation, distance, lost."""
     table = Table(title="Per vessel (tau_c: commanded, before the actuator clip)")
     for col in ("scheme", "vessel", "peak |tau_c| u/v/r", "limit", "saturated u/v/r",
-                "formed (s)", "min dist (m)", "lost"):  # fmt: skip
-        table.add_column(col)
+                "t formation (s)", "min dist (m)", "lost"):  # fmt: skip
+        table.add_column(col, overflow="fold")  # wrapped, never cut with an ellipsis
     for r in mt.to_dict("records"):
         peak = "/".join(f"{r[f'peak_tau_c_{c}']:.3g}" for c in "uvr")
         lim = "/".join(_fmt(r[f"tau_max_{c}"]) for c in "uvr")
@@ -779,7 +779,7 @@ def _print_readings(scenario, chosen: str, options) -> None:
     vessels = "/".join(str(k + 1) for k in range(len(scenario.vessels)))
     table = Table(title=f"Baseline readings: IAE of y_e and x_e, vessels {vessels}")
     for col in ("reading", "scheme", "IAE y_e", "IAE x_e", "saturated (sway)", "diverged"):
-        table.add_column(col)
+        table.add_column(col, overflow="fold")
     for i, (reading, name) in enumerate(labels):
         rows = mt[mt["run"] == i]
         table.add_row(
