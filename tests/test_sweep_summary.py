@@ -297,4 +297,5 @@ def test_summarize_command_formats_values_and_draws_lines(at_home):
     res = runner.invoke(app, ["summarize", "out", "--no-figures"])
     assert res.exit_code == 0, res.output
     assert not list((at_home / "out" / "_summary").glob("*.png"))
-    assert sorted(p.name for p in at_home.iterdir() if p.name.startswith(".")) == [".cache"]
+    left = [p.name for p in at_home.rglob("*") if ".partial-" in p.name or p.suffix == ".lock"]
+    assert left == []  # no temporary folder or lock left beside the summary

@@ -830,10 +830,8 @@ def _print_readings(scenario, chosen: str, options) -> None:
     res = _simulate(runs, replace(options, record_interval=0), "baseline readings")
     mt = metrics_table(res)
     vessels = "/".join(str(k + 1) for k in range(len(scenario.vessels)))
-    table = Table(
-        title="Baseline readings (docs/reading-of-the-paper.md#baselines): IAE of y_e and "
-        f"x_e, vessels {vessels}"
-    )
+    # (the readings are documented in docs/reading-of-the-paper.md#baselines)
+    table = Table(title=f"Baseline readings: IAE of y_e and x_e, vessels {vessels}")
     for col in ("reading", "scheme", "IAE y_e", "IAE x_e", "saturated (sway)", "diverged"):
         table.add_column(col, overflow="fold")
     for i, (reading, name) in enumerate(labels):
