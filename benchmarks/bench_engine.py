@@ -33,8 +33,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import shoal  # noqa: E402
-from shoal.disturbances import PAPER_DISTURBANCE, DisturbanceModel  # noqa: E402
-from shoal.simulation import SimulationOptions, simulate  # noqa: E402
+from shoal.engine.options import SimulationOptions  # noqa: E402
+from shoal.engine.simulation import simulate  # noqa: E402
+from shoal.model.disturbances import PAPER_DISTURBANCE, DisturbanceModel  # noqa: E402
 
 
 def perturbed_runs(n: int, seed: int = 0) -> list:
@@ -76,7 +77,7 @@ CHILD = r"""
 import time, json
 t0 = time.perf_counter()
 import shoal
-from shoal.simulation import _simulate_batch
+from shoal.engine.kernel import _simulate_batch
 t1 = time.perf_counter()
 sc = shoal.paper_scenario()
 res = shoal.run_scenario(sc.with_options(record_interval=0))

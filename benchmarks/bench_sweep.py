@@ -41,7 +41,9 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 import shoal  # noqa: E402
-from shoal.sweeps import load_results, load_sweep, run_sweep  # noqa: E402
+from shoal.study.execution import run_sweep  # noqa: E402
+from shoal.study.results import load_results  # noqa: E402
+from shoal.study.sweep import load_sweep  # noqa: E402
 
 SWEEP = REPO / "sweeps" / "paper-monte-carlo.toml"
 

@@ -9,9 +9,9 @@ the outcome of each fault:
 
 1. every single-bit flip of one chunk file (every ``--stride``-th bit; 1: all
    of them): what pyarrow alone would have returned (the same values, other
-   values, or an error), whether :func:`shoal.sweeps.load_results` refused the
+   values, or an error), whether :func:`shoal.study.results.load_results` refused the
    folder naming the chunk, and whether resume's verification
-   (:func:`shoal.sweep_store.check_chunk`) took the chunk for not done; every
+   (:func:`shoal.study.store.check_chunk`) took the chunk for not done; every
    ``--recompute-every``-th flip is also resumed for real and the folder
    compared with the truth bit for bit;
 2. every truncation length of that file (every ``--stride``-th byte);
@@ -55,7 +55,10 @@ import pandas as pd  # noqa: E402
 import pyarrow.parquet as pq  # noqa: E402
 
 from shoal import sweep_store  # noqa: E402
-from shoal.sweeps import SweepResultsError, load_results, load_sweep, run_sweep  # noqa: E402
+from shoal.study.execution import run_sweep  # noqa: E402
+from shoal.study.results import load_results  # noqa: E402
+from shoal.study.spec import SweepResultsError  # noqa: E402
+from shoal.study.sweep import load_sweep  # noqa: E402
 
 SWEEP = """
 name = "fault-bench"
@@ -231,7 +234,7 @@ def kill_runs(sweep_file: Path, folder: Path, kills: int, truth) -> dict:
                 "rounds_equal_to_truth": 0, "chunks_done_at_kill": []}  # fmt: skip
     for k in range(kills):
         out = folder / f"round-{k}"
-        cmd = [sys.executable, "-m", "shoal.cli", "sweep", str(sweep_file), "--output",
+        cmd = [sys.executable, "-m", "shoal.cli.main", "sweep", str(sweep_file), "--output",
                str(out), "--chunk-size", str(CHUNK), "--no-progress"]  # fmt: skip
         proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         deadline = time.monotonic() + 120

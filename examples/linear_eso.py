@@ -1,6 +1,6 @@
 """A linear extended state observer (LESO) written outside shoal, run through shoal's engine.
 
-This file shows the observer interface of :mod:`shoal.observers` used from
+This file shows the observer interface of :mod:`shoal.control.observers` used from
 user code: nothing in shoal is edited, the observer is a frozen dataclass
 subclass of :class:`shoal.Observer` whose three kernels are plain
 ``@shoal.kernel`` functions.
@@ -60,7 +60,7 @@ from dataclasses import dataclass
 import numpy as np
 
 import shoal
-from shoal.vessel import cbar_mul, mbar_inv_mul, mbar_mul
+from shoal.model.vessel import cbar_mul, mbar_inv_mul, mbar_mul
 
 # ---------------------------------------------------------------------------
 # Kernels. p = [L1, L2, L3]; model = shoal's nominal model vector;

@@ -28,8 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 
 import shoal
-from shoal.controllers import wrap_angle
-from shoal.vessel import cbar_mul, mbar_mul
+from shoal.control.controllers import wrap_angle
+from shoal.model.vessel import cbar_mul, mbar_mul
 
 
 @shoal.kernel

@@ -12,10 +12,10 @@ import pytest
 from typer.testing import CliRunner
 
 import shoal
-from shoal.cli import app
-from shoal.output import provenance
-from shoal.scenario_files import read_spec, resolve
-from shoal.scenarios import describe_scenario
+from shoal.cli.main import app
+from shoal.report.results import provenance
+from shoal.scenario.definition import describe_scenario
+from shoal.scenario.files import read_spec, resolve
 
 REPO = Path(__file__).resolve().parent.parent
 runner = CliRunner()

@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from shoal.disturbances import (
+from shoal.model.disturbances import (
     DIST_SIZE,
     MONOMIALS,
     NO_DISTURBANCE,
@@ -126,7 +126,7 @@ def test_model_arrays_are_read_only():
 @given(disturbance_models(), speeds, speeds, speeds, times)
 def test_velocity_and_time_parts_sum_to_net(model, u, v, r, t):
     # the engine splits tau_d - tau_g into a velocity part and a time part
-    from shoal.disturbances import time_disturbance, velocity_disturbance
+    from shoal.model.disturbances import time_disturbance, velocity_disturbance
 
     nu = np.array([u, v, r])
     vec = model.vector()

@@ -24,9 +24,9 @@ from shoal import (
     simulate,
     straight_line,
 )
-from shoal.scenarios import PAPER_TAU_MAX
+from shoal.scenario.definition import PAPER_TAU_MAX
 
-STATE = slice(0, 6)  # eta and nu in the record layout (see shoal.simulation.CHANNELS)
+STATE = slice(0, 6)  # eta and nu in the record layout (see shoal.engine.options.CHANNELS)
 
 
 def _same(a, b):
@@ -285,7 +285,7 @@ def test_no_divergence_no_raise(paper_result):
 
 def test_runaway_criteria_are_applied():
     # an absurdly tight speed limit makes a healthy run count as diverged
-    from shoal.simulation import DivergenceCriteria
+    from shoal.engine.options import DivergenceCriteria
 
     opts = SimulationOptions(dt=0.01, t_end=20.0, divergence=DivergenceCriteria(max_speed=0.2))
     res = shoal.run_scenario(shoal.paper_scenario(options=opts))

@@ -27,8 +27,8 @@ from shoal import (
     simulate,
     straight_line,
 )
-from shoal.observers import PRINTED_ESO_GAINS, bandwidth_gains, fal
-from shoal.vessel import coriolis_matrix, damping_matrix, rotation_matrix
+from shoal.control.observers import PRINTED_ESO_GAINS, bandwidth_gains, fal
+from shoal.model.vessel import coriolis_matrix, damping_matrix, rotation_matrix
 
 betas = st.floats(0.05, 0.95)
 deltas = st.floats(1e-3, 10.0)

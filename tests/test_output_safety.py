@@ -19,8 +19,8 @@ from typer.testing import CliRunner
 
 import shoal
 from shoal import safety
-from shoal.cli import app
-from shoal.output import load_results, write_results
+from shoal.cli.main import app
+from shoal.report.results import load_results, write_results
 from shoal.safety import (
     MARKER,
     FolderBusyError,
@@ -35,7 +35,8 @@ from shoal.safety import (
     read_marker,
     write_marker,
 )
-from shoal.scenario_files import bundled_scenarios, find_scenario, load_scenario
+from shoal.scenario.bundled import bundled_scenarios, find_scenario
+from shoal.scenario.files import load_scenario
 
 runner = CliRunner()
 FAST = ("--t-end", "1", "--no-all-readings")
@@ -212,7 +213,7 @@ def test_default_output_parent_not_left_behind_when_refused(work):
 
 
 def test_a_write_error_after_simulating_is_one_line_and_leaves_nothing(work, monkeypatch):
-    import shoal.output as output
+    import shoal.report.results as output
 
     def full(*args, **kwargs):
         raise OSError(28, "No space left on device")
@@ -239,7 +240,7 @@ def test_lock_held_by_another_holder_refuses_the_run(work):
 
 
 def test_user_files_appearing_during_the_run_are_kept(work, small_result, monkeypatch):
-    import shoal.output as output
+    import shoal.report.results as output
 
     result, scenario = small_result
     target = work / "res"
@@ -258,7 +259,7 @@ def test_user_files_appearing_during_the_run_are_kept(work, small_result, monkey
 
 
 def test_shoal_folder_replaced_by_a_user_folder_during_the_run(work, small_result, monkeypatch):
-    import shoal.output as output
+    import shoal.report.results as output
 
     result, scenario = small_result
     target = write_results(result, work / "res", scenario)
@@ -310,7 +311,7 @@ def test_stale_siblings_of_a_killed_run_are_removed_only_if_shoal_s(work, small_
 
 def test_a_run_killed_mid_swap_gets_its_old_folder_back(work, small_result, monkeypatch):
     # SIGKILL between "old aside" and "new in": only .res.old-* is left, whole.
-    import shoal.output as output
+    import shoal.report.results as output
 
     result, scenario = small_result
     aside = write_results(result, work / "res", scenario).rename(work / ".res.old-1-dead")
@@ -476,9 +477,9 @@ def test_report_never_overwrites_a_user_file(work, results, monkeypatch):
     assert invoke("report", results, "--output", "rep.html").exit_code == 0
     text = (work / "rep.html").read_text()
     assert "<meta name='generator' content='shoal " in text
-    import shoal.report
+    import shoal.report.html
 
-    monkeypatch.setattr(shoal.report, "build_report", lambda *a, **k: text)  # the same, faster
+    monkeypatch.setattr(shoal.report.html, "build_report", lambda *a, **k: text)  # the same, faster
     assert invoke("report", results, "--output", "rep.html").exit_code == 0
     assert invoke("report", results).exit_code == 0  # inside the results folder
     assert sorted(p.name for p in work.iterdir()) == ["mine.html", "rep.html", "res"]
@@ -499,9 +500,11 @@ def test_plot_never_replaces_a_user_folder(work, results, monkeypatch):
     (results / "figures" / "fig04_formation.png").unlink()
     assert invoke("plot", results).exit_code == 0
     assert read_marker(results / "figures")["kind"] == "figures"
-    import shoal.plots
+    import shoal.report.figures
 
-    monkeypatch.setattr(shoal.plots, "make_figures", lambda *a, **k: [])  # no drawing again
+    monkeypatch.setattr(
+        shoal.report.figures, "make_figures", lambda *a, **k: []
+    )  # no drawing again
     assert invoke("plot", results).exit_code == 0  # its own: replaced
     assert sorted(p.name for p in (results / "figures").iterdir()) == [MARKER]
     load_results(results)  # still a valid results folder

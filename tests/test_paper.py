@@ -14,10 +14,10 @@ import xarray as xr
 
 import shoal
 from shoal import BaselineReading, metrics_table, table3, write_results
-from shoal.metrics import PAPER_TABLE3
+from shoal.control.saturation import actuator_clip
+from shoal.engine.options import CHANNELS
+from shoal.report.metrics import PAPER_TABLE3
 from shoal.safety import MARKER, write_marker
-from shoal.saturation import actuator_clip
-from shoal.simulation import CHANNELS
 
 SCHEMES = ["SC-ESO", "ESO", "HGO", "none"]
 
@@ -174,7 +174,7 @@ def test_timeseries_opens_with_plain_xarray(written):
 
 
 def test_failing_write_leaves_no_folder(paper_result, tmp_path, monkeypatch):
-    import shoal.output as output
+    import shoal.report.results as output
 
     def boom(*args, **kwargs):
         raise RuntimeError("disk full")

@@ -12,9 +12,9 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from shoal.formation import desired_trajectory
-from shoal.path import Arc, Line, Path, circle, paper_u_path, straight_line
-from shoal.vessel import rotation_matrix, yaw_skew
+from shoal.guidance.formation import desired_trajectory
+from shoal.guidance.path import Arc, Line, Path, circle, paper_u_path, straight_line
+from shoal.model.vessel import rotation_matrix, yaw_skew
 
 PI = math.pi
 U_PATH = paper_u_path()
@@ -232,8 +232,8 @@ def test_desired_state_kernel_with_turn_acceleration(leader, eps):
     # paths have r_t_dot = 0; the kernel's S(r_t_dot) term is checked on a synthetic leader
     # state laid out as leader_state writes it (eta_t, eta_t_dot, eta_t_ddot, then any
     # extra slots, which must be cos psi_t and sin psi_t when present)
-    from shoal.formation import desired_state
-    from shoal.path import LEADER_SIZE
+    from shoal.guidance.formation import desired_state
+    from shoal.guidance.path import LEADER_SIZE
 
     lead = np.zeros(LEADER_SIZE)
     lead[:9] = leader
@@ -253,7 +253,7 @@ def test_desired_state_kernel_with_turn_acceleration(leader, eps):
 
 def test_leader_state_layout():
     # the kernel writes eta_t, eta_t_dot, eta_t_ddot (and cos/sin psi_t) at time t
-    from shoal.path import LEADER_SIZE, leader_state
+    from shoal.guidance.path import LEADER_SIZE, leader_state
 
     table = ZIGZAG.table()
     out = np.full(LEADER_SIZE, np.nan)

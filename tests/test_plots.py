@@ -15,9 +15,8 @@ from hypothesis import strategies as st
 from PIL import Image
 
 import shoal
-from shoal.animation import animate_results, hull_outline
-from shoal.output import load_results, write_results
-from shoal.plots import (
+from shoal.report.animation import animate_results, hull_outline
+from shoal.report.figures import (
     SCHEME_COLOURS,
     ZOOM_RATIO,
     _small_schemes,
@@ -26,7 +25,8 @@ from shoal.plots import (
     scheme_colours,
     scheme_styles,
 )
-from shoal.scenario_files import load_scenario
+from shoal.report.results import load_results, write_results
+from shoal.scenario.files import load_scenario
 
 matplotlib.rcParams["figure.max_open_warning"] = 0  # the module keeps one set of figures open
 

@@ -21,9 +21,12 @@ from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 import shoal
-from shoal.cli import app
-from shoal.scenario_files import ScenarioFileError, load_scenario, read_spec
-from shoal.sweeps import load_results, load_sweep, run_sweep
+from shoal.cli.main import app
+from shoal.scenario.files import load_scenario, read_spec
+from shoal.scenario.schema import ScenarioFileError
+from shoal.study.execution import run_sweep
+from shoal.study.results import load_results
+from shoal.study.sweep import load_sweep
 
 REPO = Path(__file__).resolve().parent.parent
 EXAMPLES = REPO / "examples"
@@ -502,7 +505,8 @@ _values = st.one_of(
 )
 def test_generated_plugin_arguments_load_or_fail_cleanly(tmp_path, kwargs):
     """Any keyword arguments: a scenario, or a ScenarioFileError on schemes.1.observer."""
-    from shoal.scenario_files import parse_scenario, to_toml
+    from shoal.scenario.files import parse_scenario
+    from shoal.scenario.toml import to_toml
 
     shutil.copy(EXAMPLES / "linear_eso.py", tmp_path / "linear_eso.py")
     table = {"class": str(tmp_path / "linear_eso.py") + ":LinearESO", **kwargs}
@@ -541,7 +545,7 @@ def test_a_file_plugin_leaves_no_cache_entry_another_import_trips_on(tmp_path):
     env["PYTHONPATH"] = str(REPO / "src")
     example = tmp_path / "s" / "linear_eso.py"
     first = (
-        "from shoal.scenario_files import load_scenario; "
+        "from shoal.scenario.files import load_scenario; "
         f"load_scenario({str(path)!r})"  # compiles (and probes) the plug-in's kernels
     )
     second = (

@@ -9,9 +9,9 @@ import shutil
 import pytest
 
 import shoal
-from shoal.output import load_results, write_results
-from shoal.report import build_report, claim_checks, write_report
-from shoal.scenario_files import load_scenario
+from shoal.report.html import build_report, claim_checks, write_report
+from shoal.report.results import load_results, write_results
+from shoal.scenario.files import load_scenario
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 

@@ -13,7 +13,7 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from shoal.saturation import (
+from shoal.control.saturation import (
     SaturationKind,
     actuator_clip,
     saturate,

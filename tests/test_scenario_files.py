@@ -19,20 +19,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import shoal
-from shoal.progress import simulate_chunked
-from shoal.scenario_files import (
-    ScenarioFileError,
-    bundled_path,
-    bundled_scenarios,
-    dump_spec,
-    load_scenario,
-    parse_quantity,
-    parse_scenario,
-    read_spec,
-    resolve,
-    to_toml,
-)
-from shoal.scenarios import describe_scenario
+from shoal.engine.progress import simulate_chunked
+from shoal.scenario.bundled import bundled_path, bundled_scenarios
+from shoal.scenario.definition import describe_scenario
+from shoal.scenario.files import load_scenario, parse_scenario, read_spec, resolve
+from shoal.scenario.schema import ScenarioFileError, parse_quantity
+from shoal.scenario.toml import dump_spec, to_toml
 
 REPO = Path(__file__).resolve().parent.parent
 BUNDLED = ("circle", "paper", "wedge5", "zigzag")

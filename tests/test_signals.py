@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from shoal._jit import cache_dir
+from shoal.engine.jit import cache_dir
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 FAST = ["--t-end", "1", "--no-all-readings"]
@@ -34,7 +34,7 @@ import sys, time, pathlib
 from shoal import safety
 safety.install_signal_handlers()
 import shoal._main as entry
-import shoal.output as output
+import shoal.report.results as output
 real = output.provenance
 def slow(*args, **kwargs):
     pathlib.Path(sys.argv[1]).write_text("writing")
@@ -235,13 +235,13 @@ def test_signals_at_random_moments(work):
     ],
 )
 def test_the_line_says_what_is_left(argv, sig, says, monkeypatch, capsys):
-    import shoal.cli
+    import shoal.cli.main
     from shoal import _main, safety
 
     def interrupted(*args, **kwargs):
         raise safety.Interrupted(sig)
 
-    monkeypatch.setattr(shoal.cli, "app", interrupted)
+    monkeypatch.setattr(shoal.cli.main, "app", interrupted)
     saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         with pytest.raises(SystemExit) as info:

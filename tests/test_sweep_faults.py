@@ -34,13 +34,10 @@ from hypothesis import strategies as st
 
 import shoal
 from shoal import sweep_store
-from shoal.sweeps import (
-    SweepClusterError,
-    SweepResultsError,
-    load_results,
-    load_sweep,
-    run_sweep,
-)
+from shoal.study.execution import SweepClusterError, run_sweep
+from shoal.study.results import load_results
+from shoal.study.spec import SweepResultsError
+from shoal.study.sweep import load_sweep
 
 REPO = Path(__file__).resolve().parents[1]
 SRC = REPO / "src"
@@ -136,14 +133,14 @@ def _env(home: Path) -> dict:
 
 
 def _shoal(args, cwd: Path, timeout: float = TIMEOUT, **kw) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "shoal.cli", *map(str, args)]
+    cmd = [sys.executable, "-m", "shoal.cli.main", *map(str, args)]
     return subprocess.run(
         cmd, cwd=cwd, env=_env(cwd), capture_output=True, text=True, timeout=timeout, **kw
     )
 
 
 def _start(args, cwd: Path) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "shoal.cli", *map(str, args)]
+    cmd = [sys.executable, "-m", "shoal.cli.main", *map(str, args)]
     return subprocess.Popen(
         cmd, cwd=cwd, env=_env(cwd), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
     )
@@ -427,7 +424,7 @@ def test_client_killed_interrupted_and_two_clients(sweep_file, truth, tmp_path):
 
 def test_overwrite_is_refused_while_a_client_is_live(sweep_file, truth, tmp_path):
     """A live client (this test process: lease, heartbeat, claims) holds the folder."""
-    from shoal.sweeps import run_chunk
+    from shoal.study.execution import run_chunk
 
     out = tmp_path / "live"
     sw = load_sweep(sweep_file, chunk_size=1)
@@ -614,7 +611,7 @@ def test_dask_no_worker_scheduler_and_client_killed(slow_file, slow_truth, tmp_p
 def test_sweep_output_targets_are_checked_before_any_work(sweep_file, tmp_path, monkeypatch):
     from typer.testing import CliRunner
 
-    from shoal.cli import app
+    from shoal.cli.main import app
     from shoal.safety import write_marker
 
     home, work = tmp_path / "home", tmp_path / "work"

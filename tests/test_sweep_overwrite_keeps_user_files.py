@@ -6,7 +6,9 @@ user's in it; now only the files ``shoal summarize`` writes there are.
 
 from __future__ import annotations
 
-from shoal.sweeps import load_results, load_sweep, run_sweep
+from shoal.study.execution import run_sweep
+from shoal.study.results import load_results
+from shoal.study.sweep import load_sweep
 
 SWEEP = """
 name = "tiny"

@@ -18,10 +18,10 @@ from hypothesis import strategies as st
 from matplotlib.collections import PolyCollection, QuadMesh
 from typer.testing import CliRunner
 
-import shoal.sweep_cli
-from shoal.cli import app
-from shoal.sweep_plots import heatmap_figure, line_figure, plan_figures, write_figures
-from shoal.sweep_summary import (
+import shoal.cli.sweep
+from shoal.cli.main import app
+from shoal.report.sweep_figures import heatmap_figure, line_figure, plan_figures, write_figures
+from shoal.study.summary import (
     SummaryChoiceError,
     choose_heatmap,
     format_value,
@@ -250,7 +250,7 @@ values = [2.5, 3.1498026247371826]
 def at_home(tmp_path, monkeypatch):
     monkeypatch.setenv("HOME", str(tmp_path))
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(shoal.sweep_cli.console, "width", 100_000)
+    monkeypatch.setattr(shoal.cli.sweep.console, "width", 100_000)
     return tmp_path
 
 

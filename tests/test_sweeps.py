@@ -21,19 +21,13 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from shoal.cli import app
-from shoal.scenario_files import load_scenario
-from shoal.sweeps import (
-    SweepFileError,
-    SweepResultsError,
-    chunk_files,
-    load_results,
-    load_sweep,
-    read_manifest,
-    run_sweep,
-    sample_seed,
-    summarize,
-)
+from shoal.cli.main import app
+from shoal.scenario.files import load_scenario
+from shoal.study.execution import chunk_files, read_manifest, run_sweep
+from shoal.study.results import load_results, summarize
+from shoal.study.sampling import sample_seed
+from shoal.study.spec import SweepFileError, SweepResultsError
+from shoal.study.sweep import load_sweep
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -476,7 +470,7 @@ def test_killed_worker_loses_no_chunk_and_duplicates_no_row(files, reference, tm
 def test_killed_sweep_resumes_to_the_same_dataset(files, reference, tmp_path):
     """``shoal sweep`` killed (SIGKILL) mid-way, then run again: only the missing chunks run."""
     out = tmp_path / "interrupted"
-    cmd = [sys.executable, "-m", "shoal.cli", "sweep", str(files["mc"]), "--output", str(out),
+    cmd = [sys.executable, "-m", "shoal.cli.main", "sweep", str(files["mc"]), "--output", str(out),
            "--chunk-size", "1", "--no-progress"]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     deadline = time.monotonic() + 120

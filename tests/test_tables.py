@@ -16,10 +16,11 @@ import pytest
 from rich.console import Console
 from typer.testing import CliRunner
 
-from shoal.cli import app, comparison_tables
-from shoal.metrics import FU2021, comparison_table, metrics_table, reference_table
-from shoal.output import Results, load_results
-from shoal.report import (
+from shoal.cli.main import app
+from shoal.cli.tables import comparison_tables
+from shoal.engine.options import METRIC_FIELDS, SimulationOptions
+from shoal.engine.simulation import BatchResult, simulate
+from shoal.report.html import (
     FORMATION_TIME,
     FORMATION_TOLERANCE,
     HULL_LENGTH,
@@ -27,8 +28,10 @@ from shoal.report import (
     claim_checks,
     saturated_text,
 )
-from shoal.scenario_files import ScenarioFileError, load_scenario
-from shoal.simulation import METRIC_FIELDS, BatchResult, SimulationOptions, simulate
+from shoal.report.metrics import FU2021, comparison_table, metrics_table, reference_table
+from shoal.report.results import Results, load_results
+from shoal.scenario.files import load_scenario
+from shoal.scenario.schema import ScenarioFileError
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER_TOML = REPO / "scenarios" / "paper.toml"
@@ -76,7 +79,7 @@ PAPER_WORDS = ("paper", "table 3", "claim", "fu et al")
 
 
 def _expected_cells(mt: pd.DataFrame) -> dict[tuple[str, str], list[str]]:
-    """The narrow table's cells, computed here from metrics.csv (not from shoal.cli)."""
+    """The narrow table's cells, computed here from metrics.csv (not from shoal.cli.main)."""
     schemes = list(dict.fromkeys(mt["scheme"]))
     out = {}
     for sig in ("x", "y", "psi", "ve"):
@@ -213,7 +216,7 @@ def test_lost_definition_on_chosen_accumulators():
 
 
 def test_lost_columns_reach_the_sweep_rows():
-    from shoal.sweeps import metric_names
+    from shoal.study.sweep import metric_names
 
     names = metric_names()
     assert "lost" in names and "time_lost" in names and "time_formed" in names
@@ -398,8 +401,8 @@ def test_reference_table_of_the_paper_is_table3():
 
 
 def test_claims_print_scheme_names_as_text():
-    import shoal.cli as cli
-    from shoal.report import Check
+    import shoal.cli.main as cli
+    from shoal.report.html import Check
 
     name = "SC $\\frac{$ [/red]"
     with cli.console.capture() as cap:

@@ -16,10 +16,10 @@ import pytest
 from typer.testing import CliRunner
 
 import shoal
-from shoal.cli import app
-from shoal.output import write_results
+from shoal.cli.main import app
+from shoal.report.results import write_results
 from shoal.safety import MARKER, OutputTargetError, read_marker, unaccounted
-from shoal.scenario_files import load_scenario
+from shoal.scenario.files import load_scenario
 
 runner = CliRunner()
 FAST = ("--t-end", "1", "--no-all-readings")
@@ -82,7 +82,7 @@ def test_a_rerun_never_removes_files_the_user_added(work, results):
 
 
 def test_files_added_during_the_run_are_kept(work, results, small_result, monkeypatch):
-    import shoal.output as output
+    import shoal.report.results as output
 
     result, scenario = small_result
     real = output.provenance
@@ -108,12 +108,12 @@ def test_another_results_folder_inside_is_not_removed_with_it(work, results, sma
 
 
 def test_figures_and_report_are_shoal_s_a_user_file_among_them_is_not(work, results, monkeypatch):
-    import shoal.plots
-    import shoal.report
+    import shoal.report.figures
+    import shoal.report.html
 
-    monkeypatch.setattr(shoal.plots, "make_figures", lambda *a, **k: [])  # no drawing
+    monkeypatch.setattr(shoal.report.figures, "make_figures", lambda *a, **k: [])  # no drawing
     monkeypatch.setattr(
-        shoal.report, "build_report", lambda *a, **k: "<meta name='generator' content='shoal'>"
+        shoal.report.html, "build_report", lambda *a, **k: "<meta name='generator' content='shoal'>"
     )
     assert invoke("plot", results).exit_code == 0
     assert invoke("report", results).exit_code == 0
@@ -137,7 +137,7 @@ def test_figures_and_report_are_shoal_s_a_user_file_among_them_is_not(work, resu
 def test_a_results_file_changed_after_shoal_wrote_it_is_never_served(work, results, name):
     # The marker holds the SHA-256 of every file shoal wrote; load_results (and so
     # plot, report and animate) refuses a file whose bytes no longer match.
-    from shoal.output import ResultsError, load_results
+    from shoal.report.results import ResultsError, load_results
 
     assert load_results(results).metrics is not None  # as written: served
     path = results / name
@@ -152,7 +152,7 @@ def test_a_results_file_changed_after_shoal_wrote_it_is_never_served(work, resul
 
 
 def test_a_results_folder_without_checksums_is_refused(work, results):
-    from shoal.output import ResultsError, load_results
+    from shoal.report.results import ResultsError, load_results
 
     (results / MARKER).unlink()
     with pytest.raises(ResultsError, match="carries no checksums"):

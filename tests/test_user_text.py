@@ -26,10 +26,10 @@ from rich.console import Console
 from rich.text import Text as RichText
 from typer.testing import CliRunner
 
-import shoal.cli
-import shoal.sweep_cli
-from shoal.cli import app
-from shoal.output import load_results
+import shoal.cli.main
+import shoal.cli.sweep
+from shoal.cli.main import app
+from shoal.report.results import load_results
 from shoal.usertext import figure_text, html_text, mathtext_safe, plain
 
 REPO = Path(__file__).resolve().parents[1]
@@ -97,7 +97,7 @@ def test_plain_in_table_cells_title_and_headers(cells):
 
 
 def test_shoal_consoles_leave_emoji_codes_as_text():
-    for console in (shoal.cli.console, shoal.sweep_cli.console):
+    for console in (shoal.cli.main.console, shoal.cli.sweep.console):
         with console.capture() as cap:
             console.print(plain(":ship: [/red]"))
         assert cap.get() == ":ship: [/red]\n"
@@ -206,8 +206,8 @@ def at_home(tmp_path, monkeypatch):
     """HOME and the working folder in tmp_path; the consoles wide enough not to wrap."""
     monkeypatch.setenv("HOME", str(tmp_path))
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(shoal.cli.console, "width", 100_000)
-    monkeypatch.setattr(shoal.sweep_cli.console, "width", 100_000)
+    monkeypatch.setattr(shoal.cli.main.console, "width", 100_000)
+    monkeypatch.setattr(shoal.cli.sweep.console, "width", 100_000)
     return tmp_path
 
 
@@ -218,7 +218,7 @@ def tiny(tmp_path_factory):
     mp = pytest.MonkeyPatch()
     mp.setenv("HOME", str(home))
     mp.chdir(home)
-    mp.setattr(shoal.cli.console, "width", 100_000)
+    mp.setattr(shoal.cli.main.console, "width", 100_000)
     try:
         (home / "tiny.toml").write_text(_scenario_text([RED, MATH]), encoding="utf-8")
         out = home / "[" / "x]"  # --output '[/x]'
@@ -285,7 +285,7 @@ def _check_figures(results, schemes, main, every=True):
     """Draw the figures (``every``, or those with scheme names) and find the names in them."""
     import matplotlib.pyplot as plt
 
-    from shoal.plots import make_figures
+    from shoal.report.figures import make_figures
 
     seen, names = (
         {},
@@ -321,15 +321,15 @@ def test_figures_with_generated_scheme_names(tiny, schemes):
 
 
 def test_animation_title(tiny, at_home, monkeypatch):
-    import shoal.animation
+    import shoal.report.animation
 
     _, out = tiny
     res = _rename(load_results(out), ["SC-ESO", RED, MATH], "run[old] $x^$")
     closed, titles = [], []
-    real_close = shoal.animation.plt.close
-    monkeypatch.setattr(shoal.animation.plt, "close", lambda fig: closed.append(fig))
+    real_close = shoal.report.animation.plt.close
+    monkeypatch.setattr(shoal.report.animation.plt, "close", lambda fig: closed.append(fig))
     try:
-        files = shoal.animation.animate_results(res, at_home, MATH, "gif", frames=3, dpi=30)
+        files = shoal.report.animation.animate_results(res, at_home, MATH, "gif", frames=3, dpi=30)
     finally:
         for fig in closed:
             titles += [ax.get_title() for ax in fig.axes]
@@ -368,11 +368,11 @@ def _check_report(page: str, schemes: list[str], name: str, description: str) ->
 @settings(max_examples=40, suppress_health_check=list(HealthCheck))
 @given(distinct3, labels, labels)
 def test_report_html_with_generated_text(tiny, monkeypatch, schemes, name, description):
-    import shoal.plots
-    from shoal.report import build_report
+    import shoal.report.figures
+    from shoal.report.html import build_report
 
     _, out = tiny
-    monkeypatch.setattr(shoal.plots, "make_figures", lambda *a, **k: iter(()))  # fast
+    monkeypatch.setattr(shoal.report.figures, "make_figures", lambda *a, **k: iter(()))  # fast
     res = _rename(load_results(out), schemes, name, description)
     _check_report(build_report(res), schemes, name, description)
 
@@ -466,7 +466,7 @@ def test_sweep_with_a_markup_value(at_home):
 @settings(max_examples=4, suppress_health_check=list(HealthCheck))
 @given(st.lists(names, min_size=2, max_size=2, unique=True), names, names, names)
 def test_sweep_figures_with_generated_names(schemes, metric, px, py):
-    from shoal.sweep_plots import distribution_figure, heatmap_figure
+    from shoal.report.sweep_figures import distribution_figure, heatmap_figure
 
     assume(len({metric, px, py, "scheme", "run", "diverged"}) == 6)
     rng = np.random.default_rng(0)

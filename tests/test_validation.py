@@ -23,35 +23,22 @@ from hypothesis import strategies as st
 from pydantic import ValidationError
 from typer.testing import CliRunner
 
-import shoal.sweeps as sweeps
-from shoal.cli import app
-from shoal.path import Arc, Line
-from shoal.path import Path as LeaderPath
-from shoal.scenario_files import (
-    ScenarioFile,
-    ScenarioFileError,
-    _problems_from,
-    bundled_path,
-    bundled_scenarios,
-    clip_text,
-    load_scenario,
-    parse_scenario,
-    read_spec,
-    resolve,
-)
-from shoal.simulation import MAX_STEPS, SimulationOptions, simulate, step_count
-from shoal.sweeps import (
-    SweepCaseError,
-    SweepFileError,
-    _cases_to_check,
-    _pcg64_uniforms,
-    _uniforms,
-    load_sweep,
-    run_chunk,
-    sample_seed,
-    sample_seeds,
-)
-from shoal.vessel import CYBERSHIP2_FU2021, mass_matrix_problem
+import shoal.study.check as check
+import shoal.study.sampling as sampling
+from shoal.cli.main import app
+from shoal.engine.options import MAX_STEPS, SimulationOptions, step_count
+from shoal.engine.simulation import simulate
+from shoal.guidance.path import Arc, Line
+from shoal.guidance.path import Path as LeaderPath
+from shoal.model.vessel import CYBERSHIP2_FU2021, mass_matrix_problem
+from shoal.scenario.bundled import bundled_path, bundled_scenarios
+from shoal.scenario.files import load_scenario, parse_scenario, read_spec, resolve
+from shoal.scenario.schema import ScenarioFile, ScenarioFileError, _problems_from, clip_text
+from shoal.study.check import _cases_to_check
+from shoal.study.execution import run_chunk
+from shoal.study.sampling import _pcg64_uniforms, _uniforms, sample_seed, sample_seeds
+from shoal.study.spec import SweepCaseError, SweepFileError
+from shoal.study.sweep import load_sweep
 
 PAPER = bundled_path("paper").read_text(encoding="utf-8")
 INDEFINITE = (
@@ -356,9 +343,9 @@ def test_vectorised_draws_are_numpy_bit_for_bit(seed, first, d):
 
 
 def test_uniforms_match_reference_across_blocks():
-    n = sweeps._BLOCK + 3  # two blocks
+    n = sampling._BLOCK + 3  # two blocks
     u = _uniforms(20210772, n, 4, "independent")
-    idx = [0, 1, sweeps._BLOCK - 1, sweeps._BLOCK, n - 1]
+    idx = [0, 1, sampling._BLOCK - 1, sampling._BLOCK, n - 1]
     assert np.array_equal(u[idx], _reference_uniforms(20210772, idx, 4))
     small = np.array([0, 1, 5, 2**32 - 1, 2**32, 2**62], dtype=np.uint64)  # 1- and 2-word seeds
     ref = np.stack([np.random.default_rng(int(x)).random(3) for x in small])
@@ -383,8 +370,8 @@ def test_check_of_a_million_samples_resolves_a_bounded_set(tmp_path, monkeypatch
     monkeypatch.setenv("HOME", str(tmp_path))
     monkeypatch.chdir(tmp_path)
     calls = []
-    real = sweeps.resolve_data
-    monkeypatch.setattr(sweeps, "resolve_data", lambda *a: calls.append(1) or real(*a))
+    real = check.resolve_data
+    monkeypatch.setattr(check, "resolve_data", lambda *a: calls.append(1) or real(*a))
     path = _write(tmp_path, "million.toml", MILLION)
     res = CliRunner().invoke(app, ["sweep", str(path), "--check"], catch_exceptions=False)
     assert res.exit_code == 0, res.output

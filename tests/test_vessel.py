@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from shoal.vessel import (
+from shoal.model.vessel import (
     CYBERSHIP2_FU2021,
     MODEL_SIZE,
     CbarReading,

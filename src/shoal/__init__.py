@@ -1,10 +1,12 @@
 """shoal: simulate, compare and tune formation controllers for fleets of unmanned surface vessels.
 
-The control loop, one module each::
+The control loop, a subpackage each, then the workflow around it::
 
-    path (virtual leader) -> formation (eta_d) -> observers (theta_hat)
-    -> controllers (tau_c) -> saturation (SC function, actuator clip)
-    -> vessel (plant, with disturbances) -> simulation (RK4 engine) -> metrics
+    guidance (virtual leader path, formation -> eta_d)
+    -> control (observers -> theta_hat, controllers -> tau_c, saturation: SC, clip)
+    -> model (vessel plant, disturbances) -> engine (RK4 closed loop, accumulators)
+    scenario (files, validation) -> study (sweeps, store) -> report (metrics, figures, HTML)
+    -> cli
 
 Quick start::
 
@@ -30,24 +32,26 @@ __version__ = "0.1.0"
 # that `import shoal` and the command line start fast and a signal handler can
 # be in place before numba, numpy and xarray are imported.
 _LAZY = {
-    "kernel": "_jit",
-    "Backstepping": "controllers", "Controller": "controllers",
-    "NO_DISTURBANCE": "disturbances", "PAPER_DISTURBANCE": "disturbances",
-    "DisturbanceModel": "disturbances",
-    "metrics_table": "metrics", "table3": "metrics",
-    "ESO": "observers", "HGO": "observers", "NoObserver": "observers", "Observer": "observers",
-    "ObserverKernels": "observers",
-    "to_dataset": "output", "write_results": "output",
-    "Arc": "path", "Line": "path", "Path": "path", "circle": "path", "paper_u_path": "path",
-    "straight_line": "path",
-    "SaturationKind": "saturation",
-    "BaselineReading": "scenarios", "EsoGains": "scenarios", "Scenario": "scenarios",
-    "Scheme": "scenarios", "Vessel": "scenarios", "paper_scenario": "scenarios",
-    "run_scenario": "scenarios",
-    "BatchResult": "simulation", "DivergenceCriteria": "simulation", "Run": "simulation",
-    "SimulationDiverged": "simulation", "SimulationOptions": "simulation",
-    "simulate": "simulation",
-    "CYBERSHIP2_FU2021": "vessel", "CbarReading": "vessel", "VesselParameters": "vessel",
+    "kernel": "engine.jit",
+    "Backstepping": "control.controllers", "Controller": "control.controllers",
+    "NO_DISTURBANCE": "model.disturbances", "PAPER_DISTURBANCE": "model.disturbances",
+    "DisturbanceModel": "model.disturbances",
+    "metrics_table": "report.metrics", "table3": "report.metrics",
+    "ESO": "control.observers", "HGO": "control.observers", "NoObserver": "control.observers",
+    "Observer": "control.observers", "ObserverKernels": "control.observers",
+    "to_dataset": "report.results", "write_results": "report.results",
+    "Arc": "guidance.path", "Line": "guidance.path", "Path": "guidance.path",
+    "circle": "guidance.path", "paper_u_path": "guidance.path", "straight_line": "guidance.path",
+    "SaturationKind": "control.saturation",
+    "BaselineReading": "scenario.definition", "EsoGains": "scenario.definition",
+    "Scenario": "scenario.definition", "Scheme": "scenario.definition",
+    "Vessel": "scenario.definition", "paper_scenario": "scenario.definition",
+    "run_scenario": "scenario.definition",
+    "BatchResult": "engine.simulation", "DivergenceCriteria": "engine.simulation",
+    "Run": "engine.simulation", "SimulationDiverged": "engine.simulation",
+    "SimulationOptions": "engine.simulation", "simulate": "engine.simulation",
+    "CYBERSHIP2_FU2021": "model.vessel", "CbarReading": "model.vessel",
+    "VesselParameters": "model.vessel",
 }  # fmt: skip
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import signal
 import sys
 
-from . import safety
+from shoal import safety
 
 __all__ = ["main"]
 
@@ -24,7 +24,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run the ``shoal`` command line; return (or exit with) its exit code."""
     safety.install_signal_handlers()
     try:
-        from .cli import app
+        from shoal.cli.main import app
 
         app(args=argv, prog_name="shoal")
     except safety.Interrupted as exc:

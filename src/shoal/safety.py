@@ -136,7 +136,7 @@ def write_marker(
     the folder; recorded so that a later replace can tell them from files the
     user added (:func:`unaccounted`).
     """
-    from . import __version__
+    from shoal import __version__
 
     if kind not in KINDS:  # pragma: no cover (a programming error)
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")

@@ -1,0 +1,3 @@
+"""Results for people: metric tables, the results folder, figures, the HTML report and the
+animation.
+"""

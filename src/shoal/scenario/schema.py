@@ -1,0 +1,667 @@
+"""The scenario file's schema: Pydantic models of every section and field with their bounds,
+numbers written with pi and deg, and errors that name the file, the dotted field and what is
+expected.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+import types
+import typing
+from collections.abc import Mapping
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    ValidationError,
+    field_validator,
+)
+
+from shoal.guidance.path import (
+    MAX_LENGTH,
+    MAX_SPEED,
+    MAX_TURN,
+    MIN_RADIUS,
+    MIN_SPEED,
+)
+from shoal.model.disturbances import MONOMIALS
+from shoal.model.vessel import (
+    PARAMETER_SETS,
+)
+
+__all__ = [
+    "ScenarioFileError",
+    "ScenarioFile",
+    "PAPER_SCHEME_NAMES",
+    "MAX_RECORD_BYTES",
+    "MAX_MAGNITUDE",
+    "clip_text",
+]
+
+
+PAPER_SCHEME_NAMES = ("SC-ESO", "ESO", "HGO", "none")
+MAX_RECORD_BYTES = 4 * 2**30
+"""Most memory the recorded time series of a scenario may need (bytes)."""
+MAX_MAGNITUDE = 1.0e15
+"""Largest magnitude of any number in a scenario file: products of two stay far from overflow."""
+_ECHO = 80  # characters of user text echoed in a message
+_BOM = "\ufeff"
+
+
+def clip_text(text: str, limit: int = _ECHO) -> str:
+    """``text`` as is up to ``limit`` characters, else its start + ``"... (N characters)"``."""
+    text = str(text)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text):,} characters)"
+
+
+# ---------------------------------------------------------------------------
+# Errors
+# ---------------------------------------------------------------------------
+
+
+class ScenarioFileError(ValueError):
+    """A scenario file that cannot be used: every problem, each with its field.
+
+    Attributes:
+        source: the file (or ``"<string>"``).
+        problems: ``(field, message)`` pairs; ``field`` is a dotted path
+            (list items counted from 1), or ``"(file)"`` / ``"(toml)"`` for
+            problems with the file as a whole.
+    """
+
+    def __init__(self, source: str, problems: list[tuple[str, str]]):
+        # user text echoed whole could flood a terminal (a 100,000-character key or
+        # file name): fields and sources are capped; messages cap their own echoes
+        self.source = clip_text(source, 240)
+        self.problems = [(clip_text(f, 160), clip_text(m, 2000)) for f, m in problems]
+        super().__init__(str(self))
+
+    def __reduce__(self):  # picklable (a Dask worker sends it back), as it is: not re-capped
+        return (_restore_error, (type(self), self.source, self.problems))
+
+    def __str__(self) -> str:
+        n = len(self.problems)
+        head = f"{self.source}: {n} problem{'s' if n != 1 else ''}"
+        return head + "".join(f"\n  {field}: {msg}" for field, msg in self.problems)
+
+    @property
+    def fields(self) -> list[str]:
+        return [f for f, _ in self.problems]
+
+
+def _restore_error(cls, source: str, problems: list) -> ScenarioFileError:
+    err = cls.__new__(cls)
+    err.source, err.problems = source, list(problems)
+    ValueError.__init__(err, str(err))
+    return err
+
+
+# ---------------------------------------------------------------------------
+# Numbers with pi and deg
+# ---------------------------------------------------------------------------
+
+_QUANTITY = re.compile(
+    r"^\s*(?P<sign>[+-])?\s*(?P<num>(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?)?\s*\*?\s*"
+    r"(?P<unit>pi|deg)?\s*(/\s*(?P<den>(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?))?\s*$"
+)
+_QUANTITY_HELP = "a number, or a string such as '40 pi', '-pi/2' or '1 deg'"
+
+
+def parse_quantity(text: str) -> float:
+    """``"40 pi"`` -> 40 pi, ``"-pi/2"`` -> -pi/2, ``"1 deg"`` -> radians(1), ``"2.5"`` -> 2.5."""
+    m = _QUANTITY.match(text)
+    if not m or not (m["num"] or m["unit"]):
+        raise ValueError(f"expected {_QUANTITY_HELP}, got {clip_text(repr(text))}")
+    value = float(m["num"]) if m["num"] else 1.0
+    if m["unit"] == "pi":
+        value = value * math.pi
+    elif m["unit"] == "deg":
+        value = math.radians(value)
+    if m["den"]:
+        den = float(m["den"])
+        if den == 0:
+            raise ValueError(f"division by zero in {clip_text(repr(text))}")
+        value = value / den
+    if m["sign"] == "-":
+        value = -value
+    if not math.isfinite(value):  # "1e400", "1e308 pi"
+        raise ValueError(f"{clip_text(repr(text))} overflows; expected a finite number")
+    return value
+
+
+def _number_in(value: Any) -> Any:
+    if isinstance(value, bool):
+        raise ValueError(f"expected {_QUANTITY_HELP}, got a boolean")
+    if isinstance(value, str):
+        return parse_quantity(value)
+    return value
+
+
+def _triple_in(value: Any) -> Any:
+    """A single number stands for the same value on all three axes."""
+    if isinstance(value, int | float | str) and not isinstance(value, bool):
+        return [value, value, value]
+    return value
+
+
+def _bounded(**bounds) -> Any:
+    """A number (or a string with pi or deg) within ``bounds`` (Pydantic's gt, ge, lt, le)."""
+    return Annotated[float, BeforeValidator(_number_in), Field(strict=True, **bounds)]
+
+
+_M = MAX_MAGNITUDE
+Num = _bounded(ge=-_M, le=_M)
+Positive = _bounded(gt=0, le=_M)
+NonNegative = _bounded(ge=0, le=_M)
+# positions (m) and headings (rad): beyond these float64 loses the engine's resolution
+Coord = _bounded(ge=-MAX_LENGTH, le=MAX_LENGTH)
+Angle = _bounded(ge=-MAX_TURN, le=MAX_TURN)
+Vec3 = tuple[Num, Num, Num]
+Pose = tuple[Coord, Coord, Angle]
+Vec2or3 = Annotated[list[Num], Field(min_length=2, max_length=3)]
+PosTriple = Annotated[tuple[Positive, Positive, Positive], BeforeValidator(_triple_in)]
+
+
+def _either(*choices: tuple[str, Any], test, message: str):
+    """A union whose member is picked by ``test(value)`` -> tag (errors name one member)."""
+    members = tuple(Annotated[tp, Tag(tag)] for tag, tp in choices)
+    return Annotated[
+        typing.Union[members],  # noqa: UP007 (a runtime-built union)
+        Discriminator(test, custom_error_type="invalid_choice", custom_error_message=message),
+    ]
+
+
+def _tag_str_or_table(value: Any) -> str | None:
+    if isinstance(value, str):
+        return "~name"
+    if isinstance(value, Mapping | BaseModel):
+        return "~table"
+    return None
+
+
+def _tag_str_or_list(value: Any) -> str | None:
+    if isinstance(value, str):
+        return "~name"
+    if isinstance(value, list | tuple):
+        return "~list"
+    return None
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(
+        extra="forbid", allow_inf_nan=False, frozen=True, validate_default=False
+    )
+
+
+# ---------------------------------------------------------------------------
+# The schema
+# ---------------------------------------------------------------------------
+
+
+class DivergenceSpec(_Model):
+    """When a run counts as diverged (see :class:`shoal.DivergenceCriteria`)."""
+
+    max_speed: Positive = 50.0
+    max_yaw_rate: Positive = 20.0
+    max_position_error: Positive = 1.0e4
+    max_observer_state: Positive = 1.0e6
+
+
+class SimulationSpec(_Model):
+    """Integration and recording settings (s, m, N)."""
+
+    dt: Positive = 0.01
+    t_end: Positive | None = None
+    record_interval: NonNegative = 0.05
+    formation_threshold: Positive = 0.5
+    transient: NonNegative = 100.0
+    estimation_threshold: Positive = 0.02
+    # m: a vessel that formed and then went this far from its place has lost the
+    # formation (shoal.report.metrics: 5 m, the paper's spacing, is a neighbour's place)
+    lost_threshold: Positive = 5.0
+    divergence: DivergenceSpec = DivergenceSpec()
+
+
+class LineSpec(_Model):
+    """A straight segment: ``length`` (m)."""
+
+    type: Literal["line"]
+    length: _bounded(gt=0, le=MAX_LENGTH) = Field(description="the segment's length (m)")
+    start: Vec2or3 | None = None
+
+
+class ArcSpec(_Model):
+    """A circular arc: ``radius`` (m), ``angle`` (rad; north-east-down: > 0 turns to starboard
+    (right, clockwise seen from above), < 0 to port)."""
+
+    type: Literal["arc"]
+    radius: _bounded(ge=MIN_RADIUS, le=MAX_LENGTH) = Field(description="radius (m)")
+    angle: Angle = Field(description="turn angle (rad; > 0 left, < 0 right), e.g. '-pi'")
+    start: Vec2or3 | None = None
+
+    @field_validator("angle")
+    @classmethod
+    def _nonzero(cls, v: float) -> float:
+        if v == 0:
+            raise ValueError("an arc must turn: expected a non-zero angle (rad)")
+        return v
+
+
+def _segment_tag(value: Any) -> str | None:
+    if isinstance(value, Mapping):
+        kind = value.get("type")
+        return {"line": "~line", "arc": "~arc"}.get(kind) if isinstance(kind, str) else None
+    if isinstance(value, LineSpec):
+        return "~line"
+    if isinstance(value, ArcSpec):
+        return "~arc"
+    return None
+
+
+Segment = _either(
+    ("~line", LineSpec),
+    ("~arc", ArcSpec),
+    test=_segment_tag,
+    message="expected a table with type = 'line' (length) or type = 'arc' (radius, angle)",
+)
+
+
+class PathSpec(_Model):
+    """The virtual leader's path: a start pose and line/arc segments, at ``speed``.
+
+    ``gap_tolerance`` (m) and ``heading_tolerance`` (rad) bound how far a
+    segment's optional ``start`` may be from the previous segment's end.
+    """
+
+    start: Pose = Field(description="the leader's start pose [x (m), y (m), psi (rad)]")
+    speed: _bounded(ge=MIN_SPEED, le=MAX_SPEED) = 1.0
+    segments: list[Segment] = Field(
+        min_length=1, description="[[path.segments]] tables of type line or arc"
+    )
+    gap_tolerance: Positive = 0.01
+    heading_tolerance: Positive = 0.01
+
+
+class VesselParametersSpec(_Model):
+    """Explicit vessel coefficients (SI units, see :class:`shoal.VesselParameters`)."""
+
+    m11: Positive
+    m22: Positive
+    m33: Positive
+    m23: Num
+    m32: Num
+    d11: NonNegative
+    d22: NonNegative
+    d33: NonNegative
+    d23: Num
+    d32: Num
+    source: str = "given in the scenario file"
+
+
+ParameterRef = _either(
+    ("~name", str),
+    ("~table", VesselParametersSpec),
+    test=_tag_str_or_table,
+    message=(
+        f"expected the name of a parameter set ({', '.join(sorted(PARAMETER_SETS))}) "
+        "or a table of m11, m22, m33, m23, m32, d11, d22, d33, d23, d32"
+    ),
+)
+
+_MonomialTerms = dict[Literal[MONOMIALS], Num]  # type: ignore[valid-type]
+
+
+class ChannelTerms(_Model):
+    """Coefficients of the velocity monomials, per channel (u, v, r, u^2, ..., r^3)."""
+
+    surge: _MonomialTerms = {}
+    sway: _MonomialTerms = {}
+    yaw: _MonomialTerms = {}
+
+
+class SineSpec(_Model):
+    """amplitude sin(omega t + phase): N or N m, rad/s, rad."""
+
+    amplitude: Num = Field(description="N or N m")
+    omega: NonNegative = Field(description="rad/s")
+    phase: Num = 0.0
+
+
+_Sines = Annotated[list[SineSpec], Field(max_length=2)]
+
+
+class ChannelSines(_Model):
+    """At most two sinusoids per channel."""
+
+    surge: _Sines = []
+    sway: _Sines = []
+    yaw: _Sines = []
+
+
+class DisturbanceSpec(_Model):
+    """tau_g (model uncertainty) and tau_d (environment), as in Eq. 36-37."""
+
+    tau_g: ChannelTerms = ChannelTerms()
+    tau_d: ChannelTerms = ChannelTerms()
+    sines: ChannelSines = ChannelSines()
+
+
+DisturbanceRef = _either(
+    ("~name", Literal["paper", "none"]),
+    ("~table", DisturbanceSpec),
+    test=_tag_str_or_table,
+    message="expected 'paper', 'none' or a table with tau_g, tau_d and sines",
+)
+
+
+class FleetSpec(_Model):
+    """Defaults for every vessel; a vessel's own table overrides them."""
+
+    parameters: ParameterRef = "cybership2-fu2021"
+    plant_scale: Positive | None = None
+    plant: ParameterRef | None = None
+    tau_max: PosTriple = (10.0, 10.0, 5.0)
+    nu0: Vec3 = (0.0, 0.0, 0.0)
+    disturbance: DisturbanceRef = "paper"
+
+
+class VesselSpec(_Model):
+    """One follower: initial pose (and velocity), offset, and any fleet key overridden."""
+
+    name: Annotated[str, Field(min_length=1, max_length=80)] | None = None
+    eta0: Pose = Field(description="the initial pose [x (m), y (m), psi (rad)]")
+    offset: Pose | None = None
+    nu0: Vec3 | None = None
+    parameters: ParameterRef | None = None
+    plant_scale: Positive | None = None
+    plant: ParameterRef | None = None
+    tau_max: PosTriple | None = None
+    disturbance: DisturbanceRef | None = None
+
+
+class FormationSpec(_Model):
+    """Offsets of the followers in the leader frame (m, m, rad), and their least spacing (m)."""
+
+    offsets: list[Pose] | None = None
+    min_separation: NonNegative = 1.0
+
+
+class EsoSpec(_Model):
+    """The nonlinear ESO (Eq. 9): gains, fal exponent beta and linear zones delta."""
+
+    gains: _either(
+        ("~name", Literal["bandwidth", "printed"]),
+        ("~list", tuple[Positive, Positive, Positive]),
+        test=_tag_str_or_list,
+        message="expected 'bandwidth', 'printed' or three positive gains [l1, l2, l3]",
+    ) = "bandwidth"
+    bandwidth: Positive = 3.0
+    beta: _bounded(gt=0, lt=1) = 0.5
+    delta: PosTriple = (0.1, 0.1, 0.1)
+
+
+class HgoSpec(_Model):
+    """The HGO (Eq. 42): gain Y (1/s)."""
+
+    gain: Positive = 3.0
+
+
+class ControllerSpec(_Model):
+    """Backstepping gains (Eq. 13-17): Kp, Kq and K (1/s), per axis."""
+
+    kp: PosTriple = (10.0, 10.0, 10.0)
+    kq: PosTriple = (10.0, 10.0, 10.0)
+    k: PosTriple = (0.65, 1.0, 1.2)
+
+
+class ScSpec(_Model):
+    """The generalized SC function (Eq. 12): band w and bound p per axis, 0 < w < p."""
+
+    w: PosTriple = (0.59, 0.59, 0.59)
+    p: PosTriple = (0.6, 0.6, 0.6)
+
+
+def _plugin_table(value: dict) -> dict:
+    """A table {class = "...", **kwargs}: ``class`` a string, every number bounded."""
+    if not isinstance(value.get("class"), str) or not value["class"].strip():
+        raise ValueError(
+            'a table here names a class: expected { class = "package.module:Class" or '
+            '"./file.py:Class", ...keyword arguments }'
+        )
+    if len(value["class"]) > 1000:
+        raise ValueError(f"class is {len(value['class'])} characters; expected at most 1000")
+
+    def check(v, at):
+        if isinstance(v, bool) or v is None:
+            return
+        if isinstance(v, int | float):
+            if not (math.isfinite(v) and abs(v) <= MAX_MAGNITUDE):
+                raise ValueError(
+                    f"{at} = {v!r}; expected a finite number at most {MAX_MAGNITUDE:g} in size"
+                )
+        elif isinstance(v, list | tuple):
+            for x in v:
+                check(x, at)
+        elif isinstance(v, Mapping):
+            for k, x in v.items():
+                check(x, f"{at}.{k}")
+
+    for key, v in value.items():
+        check(v, key)
+    return dict(value)
+
+
+def _plugin_ref(kind: str, builtins: tuple[str, ...]):
+    """A scheme's observer or controller: a name (built-in, installed, or a class) or a table."""
+    return _either(
+        ("~name", Annotated[str, Field(min_length=1, max_length=1000)]),
+        ("~table", Annotated[dict[str, Any], AfterValidator(_plugin_table)]),
+        test=_tag_str_or_table,
+        message=(
+            f"expected a built-in {kind} ({', '.join(map(repr, builtins))}), an installed "
+            f"plug-in's name, 'package.module:Class', './file.py:Class', or a table "
+            "{ class = ..., ...keyword arguments }"
+        ),
+    )
+
+
+class SchemeSpec(_Model):
+    """An observer-controller pair, each a built-in or a class of the user's (control.plugins).
+
+    ``observer``: 'eso', 'hgo', 'none', an installed plug-in's name (entry-point group
+    ``shoal.observers``), ``"package.module:Class"``, ``"./file.py:Class"`` (relative to
+    the scenario file), or a table ``{ class = ..., ...keyword arguments }``.
+    ``controller``: 'backstepping' (the default) or a class, in the same forms.
+    ``saturation`` (the backstepping law's S; ``"baseline"`` takes the S of the file's
+    ``baseline`` reading). The scheme's own gains, replacing the file's: ``eso``, ``hgo``
+    (for those observers), ``gains`` (kp, kq, k) and ``sc`` (w, p) for backstepping.
+    """
+
+    name: Annotated[str, Field(min_length=1, max_length=80)] = Field(
+        description="the scheme's label"
+    )
+    observer: _plugin_ref("observer", ("eso", "hgo", "none")) = Field(
+        description="'eso', 'hgo', 'none', a plug-in's name or a class"
+    )
+    controller: _plugin_ref("controller", ("backstepping",)) = "backstepping"
+    saturation: Literal["sc", "identity", "clip", "baseline"] = "baseline"
+    eso: EsoSpec | None = None
+    hgo: HgoSpec | None = None
+    gains: ControllerSpec | None = None
+    sc: ScSpec | None = None
+
+
+SchemeRef = _either(
+    ("~name", Literal[PAPER_SCHEME_NAMES]),  # type: ignore[valid-type]
+    ("~table", SchemeSpec),
+    test=_tag_str_or_table,
+    message=(
+        "expected one of the paper's schemes ('SC-ESO', 'ESO', 'HGO', 'none') or a table "
+        "{name, observer, controller, saturation, gains}"
+    ),
+)
+
+
+class ReferenceRowSpec(_Model):
+    """One row of a reference table: a signal of one vessel, a method, a value per scheme."""
+
+    signal: Literal["x", "y", "psi", "ve"]
+    vessel: Annotated[int, Field(ge=1, le=10_000)]
+    method: Literal["IAE", "RMSE"]
+    values: Annotated[list[_bounded()], Field(min_length=1)]
+
+
+class ReferenceSpec(_Model):
+    """[reference]: values to compare the results with (:class:`shoal.report.metrics.Reference`).
+
+    ``paper = "fu2021"``: the paper's Table 3 and its claim checks. Or one's own
+    table: a ``title``, the ``schemes`` the values belong to, and ``rows``.
+    """
+
+    paper: Literal["fu2021"] | None = None
+    title: str = ""
+    schemes: list[str] | None = None
+    rows: list[ReferenceRowSpec] = []
+
+
+class ScenarioFile(_Model):
+    """A whole scenario file (see the module docstring for the layout)."""
+
+    name: str = Field(description="a folder-safe identifier such as 'paper'")
+    description: str = ""
+    baseline: Literal["literal", "hard-clip", "observer-only"] = "literal"
+    cbar: Literal["kinematic", "full"] = "kinematic"
+
+    @field_validator("name")
+    @classmethod
+    def _folder_safe(cls, v: str) -> str:
+        if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,79}", v):
+            raise ValueError(
+                "expected a folder-safe name: up to 80 letters, digits, '-', '_' or '.', "
+                f"starting with a letter or digit; got {clip_text(repr(v))}"
+            )
+        return v
+
+    schemes: Annotated[list[SchemeRef], Field(min_length=1)] = list(PAPER_SCHEME_NAMES)
+    simulation: SimulationSpec = SimulationSpec()
+    path: PathSpec = Field(description="the leader's path: [path] with start and segments")
+    fleet: FleetSpec = FleetSpec()
+    vessels: Annotated[list[VesselSpec], Field(min_length=1)] = Field(
+        description="one [[vessels]] table per follower, each with eta0"
+    )
+    formation: FormationSpec = FormationSpec()
+    eso: EsoSpec = EsoSpec()
+    hgo: HgoSpec = HgoSpec()
+    controller: ControllerSpec = ControllerSpec()
+    sc: ScSpec = ScSpec()
+    reference: ReferenceSpec | None = None
+
+
+# ---------------------------------------------------------------------------
+# Error formatting
+# ---------------------------------------------------------------------------
+
+
+def _dotted(loc: tuple) -> str:
+    parts = []
+    for p in loc:
+        if isinstance(p, str) and p.startswith("~"):
+            continue  # a union member's tag
+        parts.append(str(p + 1) if isinstance(p, int) else clip_text(p))
+    return ".".join(parts) or "(file)"
+
+
+def _unwrap(tp) -> list:
+    """The concrete types a field annotation may hold (through Annotated, unions, lists)."""
+    origin = typing.get_origin(tp)
+    if origin is Annotated:
+        return _unwrap(typing.get_args(tp)[0])
+    if origin in (typing.Union, types.UnionType):
+        out = []
+        for arg in typing.get_args(tp):
+            out.extend(_unwrap(arg))
+        return out
+    return [tp]
+
+
+def _model_at(loc: tuple):
+    """The model class at ``loc`` in :class:`ScenarioFile`, or None."""
+    current = [ScenarioFile]
+    for part in loc:
+        if isinstance(part, str) and part.startswith("~"):
+            continue
+        nxt = []
+        for tp in current:
+            if isinstance(tp, type) and issubclass(tp, BaseModel) and isinstance(part, str):
+                f = tp.model_fields.get(part)
+                if f is not None:
+                    nxt.extend(_unwrap(f.annotation))
+            elif typing.get_origin(tp) is list and isinstance(part, int):
+                nxt.extend(_unwrap(typing.get_args(tp)[0]))
+        current = nxt
+    models = [t for t in current if isinstance(t, type) and issubclass(t, BaseModel)]
+    return models[0] if len(models) == 1 else None
+
+
+def _describe_input(value: Any) -> str:
+    return clip_text(repr(value))
+
+
+_PHRASES = (
+    ("Input should be a valid number, unable to parse string as a number", "expected a number"),
+    ("Input should be greater than or equal to", "expected a number >="),
+    ("Input should be greater than", "expected a number >"),
+    ("Input should be less than or equal to", "expected a number <="),
+    ("Input should be less than", "expected a number <"),
+    ("Input should be a valid", "expected a"),
+    ("Input should be", "expected"),
+    ("List should have", "expected"),
+    ("Tuple should have", "expected"),
+    ("String should have", "expected"),
+    (" after validation", ""),
+)
+
+
+def _problems_from(exc: ValidationError) -> list[tuple[str, str]]:
+    problems = []
+    for err in exc.errors(include_url=False):
+        loc = tuple(err["loc"])
+        kind = err["type"]
+        if kind == "extra_forbidden":
+            model = _model_at(loc[:-1])
+            key = str(loc[-1])
+            if model is not None:
+                allowed = list(model.model_fields)
+                close = difflib.get_close_matches(key, allowed, n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                msg = f"unknown key{hint}; expected one of: {', '.join(allowed)}"
+            else:
+                msg = "unknown key"
+        elif kind == "missing" and loc and isinstance(loc[-1], int):
+            loc = loc[:-1]
+            msg = "too few items: expected 3 values"
+        elif kind == "missing":
+            model = _model_at(loc[:-1])
+            field = model.model_fields.get(str(loc[-1])) if model is not None else None
+            what = f" ({field.description})" if field is not None and field.description else ""
+            msg = f"required field is missing{what}"
+        elif kind == "value_error":
+            msg = str(err["ctx"]["error"]) if "ctx" in err else err["msg"]
+        else:
+            msg = err["msg"]
+            for old, new in _PHRASES:
+                msg = msg.replace(old, new)
+            if loc and loc[-1] == "[key]":
+                loc = loc[:-1]
+                msg = "unknown monomial: " + msg
+            msg += f"; got {_describe_input(err.get('input'))}"
+        problems.append((_dotted(loc), msg))
+    return problems

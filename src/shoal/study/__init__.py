@@ -1,0 +1,3 @@
+"""Many runs: sweep files, sampling, execution (locally or on Dask) and the checksummed sweep
+store.
+"""
