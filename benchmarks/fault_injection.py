@@ -54,7 +54,7 @@ sys.path.insert(0, str(REPO / "src"))
 import pandas as pd  # noqa: E402
 import pyarrow.parquet as pq  # noqa: E402
 
-from shoal import sweep_store  # noqa: E402
+from shoal.study import store as sweep_store  # noqa: E402
 from shoal.study.execution import run_sweep  # noqa: E402
 from shoal.study.results import load_results  # noqa: E402
 from shoal.study.spec import SweepResultsError  # noqa: E402

@@ -20,10 +20,10 @@ from shoal import (
     SimulationDiverged,
     SimulationOptions,
     circle,
-    metrics,
     simulate,
     straight_line,
 )
+from shoal.report import metrics
 from shoal.scenario.definition import PAPER_TAU_MAX
 
 STATE = slice(0, 6)  # eta and nu in the record layout (see shoal.engine.options.CHANNELS)

@@ -33,7 +33,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import shoal
-from shoal import sweep_store
+from shoal.study import store as sweep_store
 from shoal.study.execution import SweepClusterError, run_sweep
 from shoal.study.results import load_results
 from shoal.study.spec import SweepResultsError
@@ -365,7 +365,7 @@ def test_version_engine_or_parameter_values_change_is_refused(
     with pytest.raises(SweepResultsError, match=r"shoal's version \(0\.1\.0 there, 99\.0 now\)"):
         run_sweep(load_sweep(sweep_file, chunk_size=CHUNK), out)
     monkeypatch.undo()
-    from shoal import _jit
+    from shoal.engine import jit as _jit
 
     monkeypatch.setattr(_jit, "_source_hash", lambda: "0123456789abcdef")
     with pytest.raises(SweepResultsError, match="engine's source .hash.*--overwrite.*--output"):
@@ -374,7 +374,7 @@ def test_version_engine_or_parameter_values_change_is_refused(
     # a named parameter set whose values changed between releases (same name in the file)
     import dataclasses
 
-    from shoal import vessel
+    from shoal.model import vessel
 
     ps = vessel.PARAMETER_SETS["cybership2-fu2021"]
     changed = dataclasses.replace(ps, m11=ps.m11 * 1.01)
