@@ -234,7 +234,7 @@ def kill_runs(sweep_file: Path, folder: Path, kills: int, truth) -> dict:
                 "rounds_equal_to_truth": 0, "chunks_done_at_kill": []}  # fmt: skip
     for k in range(kills):
         out = folder / f"round-{k}"
-        cmd = [sys.executable, "-m", "shoal.cli.main", "sweep", str(sweep_file), "--output",
+        cmd = [sys.executable, "-m", "shoal", "sweep", str(sweep_file), "--output",
                str(out), "--chunk-size", str(CHUNK), "--no-progress"]  # fmt: skip
         proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         deadline = time.monotonic() + 120

@@ -133,14 +133,14 @@ def _env(home: Path) -> dict:
 
 
 def _shoal(args, cwd: Path, timeout: float = TIMEOUT, **kw) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "shoal.cli.main", *map(str, args)]
+    cmd = [sys.executable, "-m", "shoal", *map(str, args)]
     return subprocess.run(
         cmd, cwd=cwd, env=_env(cwd), capture_output=True, text=True, timeout=timeout, **kw
     )
 
 
 def _start(args, cwd: Path) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "shoal.cli.main", *map(str, args)]
+    cmd = [sys.executable, "-m", "shoal", *map(str, args)]
     return subprocess.Popen(
         cmd, cwd=cwd, env=_env(cwd), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
     )

@@ -470,7 +470,7 @@ def test_killed_worker_loses_no_chunk_and_duplicates_no_row(files, reference, tm
 def test_killed_sweep_resumes_to_the_same_dataset(files, reference, tmp_path):
     """``shoal sweep`` killed (SIGKILL) mid-way, then run again: only the missing chunks run."""
     out = tmp_path / "interrupted"
-    cmd = [sys.executable, "-m", "shoal.cli.main", "sweep", str(files["mc"]), "--output", str(out),
+    cmd = [sys.executable, "-m", "shoal", "sweep", str(files["mc"]), "--output", str(out),
            "--chunk-size", "1", "--no-progress"]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     deadline = time.monotonic() + 120

@@ -295,7 +295,10 @@ def _records(con: sqlite3.Connection) -> dict[int, ChunkRecord]:
 def _parse_chunk(data: bytes):
     import pyarrow.parquet as pq
 
-    return pq.read_table(io.BytesIO(data))
+    # One thread: a chunk is small, and pyarrow's reader threads (26.0) can abort the
+    # process at exit (std::terminate) when tables are alive as it ends, e.g. after
+    # a refused chunk; seen 5 times in 20 runs of `shoal summarize` on such a folder.
+    return pq.read_table(io.BytesIO(data), use_threads=False)
 
 
 def check_chunk(
