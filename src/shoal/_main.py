@@ -12,7 +12,12 @@ from __future__ import annotations
 import signal
 import sys
 
-from shoal import safety
+
+def _early(signum, frame):  # noqa: ARG001 (the signal module's signature)
+    # Until shoal.safety is imported (a few ms): nothing has been written yet.
+    print(f"shoal: interrupted by {signal.Signals(signum).name}; stopped", file=sys.stderr)
+    raise SystemExit(128 + signum)
+
 
 __all__ = ["main"]
 
@@ -22,6 +27,11 @@ _WHOLE_OR_NOTHING = ("run", "plot", "report", "animate")
 
 def main(argv: list[str] | None = None) -> int:
     """Run the ``shoal`` command line; return (or exit with) its exit code."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(sig) is not signal.SIG_IGN:
+            signal.signal(sig, _early)
+    from shoal import safety  # after the handlers, on purpose
+
     safety.install_signal_handlers()
     try:
         from shoal.cli.main import app
