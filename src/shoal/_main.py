@@ -15,7 +15,11 @@ import sys
 
 def _early(signum, frame):  # noqa: ARG001 (the signal module's signature)
     # Until shoal.safety is imported (a few ms): nothing has been written yet.
-    print(f"shoal: interrupted by {signal.Signals(signum).name}; stopped", file=sys.stderr)
+    print(
+        f"shoal: interrupted by {signal.Signals(signum).name}; nothing was written (any "
+        "existing output was left as it was)",
+        file=sys.stderr,
+    )
     raise SystemExit(128 + signum)
 
 

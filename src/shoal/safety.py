@@ -330,17 +330,6 @@ def check_output_target(folder: str | os.PathLike, kind: str, *, option: str = "
     fix = f"choose another folder with {option}"
     if "\x00" in str(folder):
         raise OutputTargetError(f"output folder {shown!r}: not a usable name; {fix}")
-    try:
-        max_name = os.pathconf(_existing_ancestor(folder), "PC_NAME_MAX")
-    except (OSError, ValueError):
-        max_name = 255
-    for part in folder.parts:
-        if len(os.fsencode(part)) > max_name:
-            raise OutputTargetError(
-                f"output folder {shown}: the name {_show(part, 40)!r} is "
-                f"{len(os.fsencode(part))} bytes long, over this filesystem's "
-                f"{max_name}; {fix}"
-            )
     _check_path_length(folder, f"output folder {shown}", fix)
     try:
         target = folder.resolve()
@@ -412,6 +401,17 @@ def check_output_target(folder: str | os.PathLike, kind: str, *, option: str = "
 
 
 def _check_path_length(path: Path, what: str, fix: str) -> None:
+    """Refuse a name longer than the filesystem allows, or a path too long for it."""
+    try:
+        max_name = os.pathconf(_existing_ancestor(path), "PC_NAME_MAX")
+    except (OSError, ValueError):
+        max_name = 255
+    for part in path.parts:
+        if len(os.fsencode(part)) > max_name:
+            raise OutputTargetError(
+                f"{what}: the name {_show(part, 40)!r} is {len(os.fsencode(part))} bytes "
+                f"long, over this filesystem's {max_name}; {fix}"
+            )
     # Room for the temporary sibling's suffix and the longest file name written inside.
     whole = len(os.fsencode(os.path.abspath(path))) + 64
     try:
@@ -767,16 +767,6 @@ def check_output_file(
     fix = f"choose another file with {option}"
     if "\x00" in str(path) or path.name in ("", ".", ".."):
         raise OutputTargetError(f"output file {shown!r}: not a usable file name; {fix}")
-    try:
-        max_name = os.pathconf(_existing_ancestor(path), "PC_NAME_MAX")
-    except (OSError, ValueError):
-        max_name = 255
-    for part in path.parts:
-        if len(os.fsencode(part)) > max_name:
-            raise OutputTargetError(
-                f"output file {shown}: the name {_show(part, 40)!r} is "
-                f"{len(os.fsencode(part))} bytes long, over this filesystem's {max_name}; {fix}"
-            )
     _check_path_length(path, f"output file {shown}", fix)
     target = Path(os.path.abspath(path))
     for root in _PSEUDO_ROOTS:
