@@ -58,3 +58,14 @@ def paper_result(paper_scenario):
 def printed_result():
     """The paper scenario with the ESO gains as printed (0.9, 3, 8.9): expected to diverge."""
     return shoal.run_scenario(shoal.paper_scenario(eso_gains="printed"))
+
+
+@pytest.fixture
+def work(tmp_path, monkeypatch):
+    """cwd = tmp_path/work, HOME = tmp_path/home (never the real ones); returns the work folder."""
+    home, work = tmp_path / "home", tmp_path / "work"
+    home.mkdir()
+    work.mkdir()
+    monkeypatch.setenv("HOME", str(home))
+    monkeypatch.chdir(work)
+    return work

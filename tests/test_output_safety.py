@@ -56,17 +56,6 @@ def snapshot(folder: Path) -> dict[str, str]:
 
 
 @pytest.fixture
-def work(tmp_path, monkeypatch):
-    """cwd = tmp_path/work, HOME = tmp_path/home; returns the work folder."""
-    home, work = tmp_path / "home", tmp_path / "work"
-    home.mkdir()
-    work.mkdir()
-    monkeypatch.setenv("HOME", str(home))
-    monkeypatch.chdir(work)
-    return work
-
-
-@pytest.fixture
 def user_folder(work):
     folder = work / "mydata"
     (folder / "sub").mkdir(parents=True)

@@ -37,17 +37,6 @@ def snapshot(folder: Path) -> dict[str, str]:
     }
 
 
-@pytest.fixture
-def work(tmp_path, monkeypatch):
-    """cwd = tmp_path/work, HOME = tmp_path/home."""
-    home, work = tmp_path / "home", tmp_path / "work"
-    home.mkdir()
-    work.mkdir()
-    monkeypatch.setenv("HOME", str(home))
-    monkeypatch.chdir(work)
-    return work
-
-
 @pytest.fixture(scope="module")
 def small_result():
     scenario = load_scenario("paper", overrides={"simulation.t_end": 1})

@@ -361,6 +361,14 @@ def _open_existing(folder: Path) -> sqlite3.Connection:
     return con
 
 
+def _require_manifest(folder: Path, meta: dict) -> None:
+    if "manifest" not in meta:
+        raise SweepResultsError(
+            f"{folder}: the sweep's index is empty (its first client was stopped while "
+            "creating it); run the same `shoal sweep` command again"
+        )
+
+
 def read_index(folder: str | Path) -> dict:
     """The sweep description (manifest) recorded in a results folder's index."""
     folder = Path(folder)
@@ -371,11 +379,7 @@ def read_index(folder: str | Path) -> dict:
         raise _corrupt_error(folder / INDEX, exc) from None
     finally:
         con.close()
-    if "manifest" not in meta:
-        raise SweepResultsError(
-            f"{folder}: the sweep's index is empty (its first client was stopped while "
-            "creating it); run the same `shoal sweep` command again"
-        )
+    _require_manifest(folder, meta)
     return meta["manifest"]
 
 
@@ -409,11 +413,7 @@ def verified_tables(folder: str | Path) -> tuple[dict, list, int]:
         raise _corrupt_error(folder / INDEX, exc) from None
     finally:
         con.close()
-    if "manifest" not in meta:
-        raise SweepResultsError(
-            f"{folder}: the sweep's index is empty (its first client was stopped while "
-            "creating it); run the same `shoal sweep` command again"
-        )
+    _require_manifest(folder, meta)
     manifest, fingerprint = meta["manifest"], meta["fingerprint"]
     fix = "run the same `shoal sweep` command again to recompute it"
     on_disk = {int(m.group(1)) for p in folder.iterdir() if (m := _CHUNK_RE.match(p.name))}
