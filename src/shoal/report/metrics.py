@@ -40,12 +40,15 @@ declares its reference in ``[reference]`` (see :mod:`shoal.scenario.files`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from shoal.engine.options import METRIC_FIELDS
 from shoal.engine.simulation import BatchResult
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = [
     "iae",
@@ -56,10 +59,14 @@ __all__ = [
     "min_pairwise_distance",
     "saturated_fraction",
     "metrics_table",
+    "metrics_records",
+    "records",
     "comparison_table",
+    "comparison_records",
     "Reference",
     "FU2021",
     "reference_table",
+    "reference_records",
     "table3",
     "PAPER_TABLE3",
     "ERROR_SIGNALS",
@@ -119,6 +126,17 @@ def saturated_fraction(
     return _trapz(hit, t, 0) / (t[-1] - t[0])
 
 
+def records(table) -> list[dict]:
+    """The rows of a table as dicts: a pandas DataFrame's records, or a list of dicts as is.
+
+    The functions below take either, so that ``shoal run`` can do its work
+    without importing pandas (and pyarrow, which pandas imports).
+    """
+    if isinstance(table, list):
+        return table
+    return table.to_dict("records")
+
+
 def metrics_table(result: BatchResult) -> pd.DataFrame:
     """One row per (run, vessel) with every metric, named and in SI units.
 
@@ -130,6 +148,13 @@ def metrics_table(result: BatchResult) -> pd.DataFrame:
     meaning after options.transient); time_formed (s, NaN if never), lost (bool)
     and time_lost (s, NaN if not lost): see the module docstring.
     """
+    import pandas as pd
+
+    return pd.DataFrame(metrics_records(result))
+
+
+def metrics_records(result: BatchResult) -> list[dict]:
+    """The rows of :func:`metrics_table` as dicts, in its order (no pandas needed)."""
     opts = result.options
     T = opts.n_steps * opts.dt
     rows = []
@@ -177,7 +202,7 @@ def metrics_table(result: BatchResult) -> pd.DataFrame:
             row["lost"] = bool(result.diverged[i] or not formed >= 0 or left >= 0)
             row["time_lost"] = time_lost
             rows.append(row)
-    return pd.DataFrame(rows)
+    return rows
 
 
 PAPER_TABLE3: dict[tuple[str, str], tuple[float, float, float, float]] = {
@@ -230,11 +255,21 @@ def comparison_table(mt: pd.DataFrame, rmse: str = "integral") -> pd.DataFrame:
     ``order`` (the schemes best first, " < " between) and ``best``. ``mt`` is a
     :func:`metrics_table`; the values are its ``iae_*`` and ``rmse_{rmse}_*``.
     """
+    import pandas as pd
+
+    return pd.DataFrame(comparison_records(mt, rmse))
+
+
+def comparison_records(mt, rmse: str = "integral") -> list[dict]:
+    """The rows of :func:`comparison_table` as dicts; ``mt`` a metrics table or its records."""
     if rmse not in ("integral", "mean"):
         raise ValueError(f"rmse must be 'integral' or 'mean', got {rmse!r}")
-    schemes = list(dict.fromkeys(mt["scheme"]))
-    vessels = sorted(set(int(v) for v in mt["vessel"]))
-    by = {(r["scheme"], int(r["vessel"])): r for r in mt.to_dict("records")}
+    mt = records(mt)
+    schemes = list(dict.fromkeys(r["scheme"] for r in mt))
+    vessels = sorted(set(int(r["vessel"]) for r in mt))
+    by = {}
+    for r in mt:
+        by.setdefault((r["scheme"], int(r["vessel"])), r)  # the first, as a DataFrame lookup
     rows = []
     for sig in SIGNALS:
         for vessel in vessels:
@@ -253,7 +288,7 @@ def comparison_table(mt: pd.DataFrame, rmse: str = "integral") -> pd.DataFrame:
                 row["order"] = " < ".join(order)
                 row["best"] = order[0] if order else ""
                 rows.append(row)
-    return pd.DataFrame(rows)
+    return rows
 
 
 @dataclass(frozen=True)
@@ -335,7 +370,19 @@ def reference_table(
     our first scheme is the lowest of ours). ``result`` is a BatchResult or a
     :func:`metrics_table`; ``rmse`` picks "integral" (sqrt(ISE)) or "mean".
     """
-    mt = metrics_table(result) if isinstance(result, BatchResult) else result
+    import pandas as pd
+
+    return pd.DataFrame(reference_records(result, reference, rmse))
+
+
+def reference_records(
+    result: BatchResult | pd.DataFrame | list[dict], reference: Reference, rmse: str = "integral"
+) -> list[dict]:
+    """The rows of :func:`reference_table` as dicts; ``result`` as there, or metrics records."""
+    mt = metrics_records(result) if isinstance(result, BatchResult) else records(result)
+    by = {}
+    for r in mt:
+        by.setdefault((r["scheme"], int(r["vessel"])), r)  # the first, as a DataFrame lookup
     label, first = reference.label, reference.schemes[0]
     rows = []
     for sig, vessel, method, ref in reference.rows:
@@ -344,9 +391,9 @@ def reference_table(
         row["method"] = method if method == "IAE" else f"RMSE ({rmse})"
         ours = {}
         for k, scheme in enumerate(reference.schemes):
-            sel = mt[(mt["scheme"] == scheme) & (mt["vessel"] == vessel)]
-            ok = len(sel) and not bool(sel["diverged"].iloc[0])
-            ours[scheme] = float(sel[col].iloc[0]) if ok else np.nan
+            sel = by.get((scheme, vessel))
+            ok = sel is not None and not bool(sel["diverged"])
+            ours[scheme] = float(sel[col]) if ok else np.nan
             row[scheme] = ours[scheme]
             row[f"{label} {scheme}"] = ref[k]
         row[f"{first} vs {label}"] = ours[first] / ref[0] - 1 if ref[0] else np.nan
@@ -355,7 +402,7 @@ def reference_table(
         row[f"{label} order"] = " < ".join(_order(dict(zip(reference.schemes, ref, strict=True))))
         row[f"{first} best"] = bool(order) and order[0] == first
         rows.append(row)
-    return pd.DataFrame(rows)
+    return rows
 
 
 def table3(result: BatchResult, rmse: str = "integral") -> pd.DataFrame:

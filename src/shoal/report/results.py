@@ -5,11 +5,18 @@
 writes a results folder atomically (to a temporary folder, renamed at the
 end), so a run that fails leaves nothing that looks complete, and replaces
 only a folder shoal wrote (:mod:`shoal.safety`).
+
+:func:`write_results` needs neither xarray nor pandas (their imports cost
+``shoal run`` about a second, dask included, which xarray loads): it writes
+the netCDF file with netCDF4 itself, the same calls in the same order as
+xarray's ``to_netcdf``, so the file is the same byte for byte, and the CSV
+files as pandas' ``to_csv`` writes them (``tests/test_run_speed.py`` checks both).
 """
 
 from __future__ import annotations
 
 import contextlib
+import csv
 import hashlib
 import json
 import os
@@ -20,19 +27,21 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from shoal import safety
 from shoal.engine.options import CHANNELS
 from shoal.engine.simulation import BatchResult
-from shoal.report.metrics import FU2021, metrics_table, reference_table
+from shoal.report.metrics import FU2021, metrics_records, reference_records
 
 if TYPE_CHECKING:
     import pandas as pd
+    import xarray as xr
 
 __all__ = [
     "to_dataset",
     "write_results",
+    "write_netcdf",
+    "write_csv",
     "markdown_table",
     "provenance",
     "load_results",
@@ -48,6 +57,67 @@ _FRAME = {
     "tau_c": _BODY, "tau": _BODY, "theta": _EARTH, "theta_hat": _EARTH,
 }  # fmt: skip
 
+_COMPRESSION = {"zlib": True, "complevel": 4}
+"""How the recorded channels are compressed in timeseries.nc (the other variables are not)."""
+
+
+def _layout(result: BatchResult):
+    """The time series as (global attributes, variables, coordinates).
+
+    Each variable and coordinate is (name, dims, values, attrs), in the order
+    of the file. One description for :func:`to_dataset` and
+    :func:`write_netcdf`, so the Dataset and the file cannot drift apart.
+    """
+    labels = [r.label for r in result.runs]
+    if len(set(labels)) != len(labels):
+        labels = [f"{r.label}#{i}" for i, r in enumerate(result.runs)]
+    n_v = result.records.shape[2]
+    coords = [
+        ("scheme", ("scheme",), np.array(labels, dtype=object), {}),
+        ("time", ("time",), result.time, {"units": "s", "long_name": "time"}),
+        ("vessel", ("vessel",), np.arange(1, n_v + 1), {}),
+        ("dof_earth", ("dof_earth",), np.array(_EARTH, dtype=object), {}),
+        ("dof_body", ("dof_body",), np.array(_BODY, dtype=object), {}),
+    ]
+    data = []
+    for name, (off, meaning, units) in CHANNELS.items():
+        dof = "dof_earth" if _FRAME[name] == _EARTH else "dof_body"
+        data.append(
+            (
+                name,
+                ("scheme", "time", "vessel", dof),
+                result.records[..., off : off + 3],
+                {"long_name": meaning, "units": units},
+            )
+        )
+    for name, side, limits in (
+        ("tau_max", "upper", [r.tau_max for r in result.runs]),
+        ("tau_min", "lower", [r.tau_min for r in result.runs]),
+    ):
+        data.append(
+            (
+                name,
+                ("scheme", "vessel", "dof_body"),
+                np.stack([_pad(a, n_v) for a in limits]),
+                {"long_name": f"{side} actuator limits", "units": "N, N, N m"},
+            )
+        )
+    data.append(
+        (
+            "diverged",
+            ("scheme",),
+            result.diverged.astype(np.int8),
+            {"long_name": "1 if the run diverged"},
+        )
+    )
+    attrs = {
+        "title": "shoal formation-control simulation",
+        "dt_s": result.options.dt,
+        "t_end_s": result.options.t_end,
+        "integrator": "classical RK4, fixed step",
+    }
+    return attrs, data, coords
+
 
 def to_dataset(result: BatchResult) -> xr.Dataset:
     """The recorded time series as an xarray Dataset.
@@ -56,54 +126,99 @@ def to_dataset(result: BatchResult) -> xr.Dataset:
     ``dof_earth`` (x, y, psi) or ``dof_body`` (u, v, r). Each variable's
     ``units`` attribute lists the units per component.
     """
-    labels = [r.label for r in result.runs]
-    if len(set(labels)) != len(labels):
-        labels = [f"{r.label}#{i}" for i, r in enumerate(result.runs)]
-    n_v = result.records.shape[2]
-    coords = {
-        "scheme": labels,
-        "time": ("time", result.time, {"units": "s", "long_name": "time"}),
-        "vessel": np.arange(1, n_v + 1),
-        "dof_earth": list(_EARTH),
-        "dof_body": list(_BODY),
-    }
-    data = {}
-    for name, (off, meaning, units) in CHANNELS.items():
-        dof = "dof_earth" if _FRAME[name] == _EARTH else "dof_body"
-        data[name] = (
-            ("scheme", "time", "vessel", dof),
-            result.records[..., off : off + 3],
-            {"long_name": meaning, "units": units},
-        )
-    data["tau_max"] = (
-        ("scheme", "vessel", "dof_body"),
-        np.stack([_pad(r.tau_max, n_v) for r in result.runs]),
-        {"long_name": "upper actuator limits", "units": "N, N, N m"},
+    import xarray as xr
+
+    attrs, data, coords = _layout(result)
+    as_list = {"scheme", "dof_earth", "dof_body"}  # text coordinates, given as lists
+    ds = xr.Dataset(
+        {name: (dims, values, a) for name, dims, values, a in data},
+        coords={
+            name: list(values) if name in as_list else (dims, values, a) if a else values
+            for name, dims, values, a in coords
+        },
     )
-    data["tau_min"] = (
-        ("scheme", "vessel", "dof_body"),
-        np.stack([_pad(r.tau_min, n_v) for r in result.runs]),
-        {"long_name": "lower actuator limits", "units": "N, N, N m"},
-    )
-    data["diverged"] = (
-        ("scheme",),
-        result.diverged.astype(np.int8),
-        {"long_name": "1 if the run diverged"},
-    )
-    ds = xr.Dataset(data, coords=coords)
-    ds.attrs.update(
-        {
-            "title": "shoal formation-control simulation",
-            "dt_s": result.options.dt,
-            "t_end_s": result.options.t_end,
-            "integrator": "classical RK4, fixed step",
-        }
-    )
+    ds.attrs.update(attrs)
     return ds
 
 
+def write_netcdf(result: BatchResult, path: str | os.PathLike) -> None:
+    """Write :func:`to_dataset` of ``result`` to ``path`` as netCDF-4, with netCDF4 itself.
+
+    The same file, byte for byte, as ``to_dataset(result).to_netcdf(path,
+    engine="netcdf4", encoding=...)`` with zlib level 4 on the channels: the
+    same calls in the same order as xarray makes (global attributes, the
+    dimensions in order of first use, then each variable created, given its
+    attributes and written; floats with a NaN fill value, text as
+    variable-length strings), without importing xarray (and dask).
+    """
+    import netCDF4
+
+    attrs, data, coords = _layout(result)
+    variables = data + coords
+    sizes = {}
+    for _, dims, values, _ in variables:
+        for dim, n in zip(dims, np.shape(values), strict=True):
+            sizes.setdefault(dim, n)
+    nc = netCDF4.Dataset(path, mode="w", format="NETCDF4", clobber=True)
+    try:
+        for key, value in attrs.items():
+            nc.setncattr(key, value)
+        for dim, n in sizes.items():
+            nc.createDimension(dim, n)
+        for name, dims, values, a in variables:
+            values = np.asarray(values)
+            text = values.dtype == object
+            compress = name in CHANNELS
+            var = nc.createVariable(
+                name,
+                str if text else values.dtype,
+                dims,
+                zlib=compress,
+                complevel=_COMPRESSION["complevel"],
+                shuffle=True,
+                fletcher32=False,
+                contiguous=False,
+                chunksizes=None,
+                endian="native",
+                least_significant_digit=None,
+                fill_value=np.nan if values.dtype.kind == "f" else None,
+            )
+            var.setncatts(a)
+            var.set_auto_maskandscale(False)
+            var.set_auto_chartostring(False)
+            var[...] = values
+    finally:
+        nc.close()
+
+
+def _csv_text(value) -> str:
+    # As pandas' to_csv writes a cell: NaN empty, floats as NumPy prints them.
+    if isinstance(value, bool | np.bool_ | str):
+        return str(value)
+    if isinstance(value, float | np.floating):
+        return "" if value != value else str(np.float64(value))
+    return str(value)
+
+
+def write_csv(path: str | os.PathLike, rows: list[dict]) -> None:
+    """Write ``rows`` (dicts, as :func:`shoal.report.metrics.metrics_records`) as CSV.
+
+    The same bytes as ``pandas.DataFrame(rows).to_csv(path, index=False)``
+    for rows of text, booleans, integers and floats (NaN as an empty cell),
+    without importing pandas: one column per key in order of first
+    appearance, the csv module with pandas' dialect.
+    """
+    columns = list(dict.fromkeys(k for row in rows for k in row))
+    with open(path, "w", newline="", encoding="utf-8") as f:
+        out = csv.writer(f, lineterminator="\n", quoting=csv.QUOTE_MINIMAL)
+        out.writerow(columns)  # (no rows: an empty line, as pandas writes)
+        for row in rows:
+            out.writerow(["" if k not in row else _csv_text(row[k]) for k in columns])
+
+
 def markdown_table(df) -> str:
-    """A pandas DataFrame as a GitHub Markdown table (numbers to 4 significant digits)."""
+    """A pandas DataFrame, or a list of dicts, as a GitHub Markdown table (numbers to 4
+    significant digits)."""
 
     def fmt(v):
         if isinstance(v, bool | np.bool_):
@@ -114,9 +229,14 @@ def markdown_table(df) -> str:
             return f"{v:.4g}"
         return str(v)
 
-    lines = ["| " + " | ".join(map(str, df.columns)) + " |"]
-    lines.append("|" + "|".join("---" for _ in df.columns) + "|")
-    for row in df.itertuples(index=False):
+    if isinstance(df, list):
+        columns = list(dict.fromkeys(k for row in df for k in row))
+        rows = [[row.get(k, np.nan) for k in columns] for row in df]
+    else:
+        columns, rows = list(df.columns), df.itertuples(index=False)
+    lines = ["| " + " | ".join(map(str, columns)) + " |"]
+    lines.append("|" + "|".join("---" for _ in columns) + "|")
+    for row in rows:
         lines.append("| " + " | ".join(fmt(v) for v in row) + " |")
     return "\n".join(lines) + "\n"
 
@@ -215,6 +335,7 @@ class Results:
 def load_results(folder: str | os.PathLike) -> Results:
     """Read a results folder written by :func:`write_results` (``shoal run``)."""
     import pandas as pd
+    import xarray as xr
 
     folder = Path(folder)
     if not folder.is_dir():
@@ -288,15 +409,11 @@ def write_results(
     folder = Path(folder)
     command = (extra or {}).get("command", "shoal.write_results")
     with atomic_folder(folder, "results", command, lock=lock) as tmp:
-        ds = to_dataset(result)
-        if ds.sizes["time"]:
-            enc = {name: {"zlib": True, "complevel": 4} for name in CHANNELS}
-            ds.to_netcdf(tmp / "timeseries.nc", engine="netcdf4", encoding=enc)
-        mt = metrics_table(result)
-        mt.to_csv(tmp / "metrics.csv", index=False)
-        (tmp / "metrics.json").write_text(
-            json.dumps(_jsonable(mt.to_dict(orient="records")), indent=1)
-        )
+        if result.time.size:
+            write_netcdf(result, tmp / "timeseries.nc")
+        mt = metrics_records(result)
+        write_csv(tmp / "metrics.csv", mt)
+        (tmp / "metrics.json").write_text(json.dumps(_jsonable(mt), indent=1))
         # the reference table only where the scenario declares one (without a
         # scenario, from Python: the paper's Table 3 when its four schemes ran)
         if scenario is not None:
@@ -305,9 +422,9 @@ def write_results(
             labels = {r.label for r in result.runs}
             reference = FU2021 if set(FU2021.schemes) <= labels else None
         if reference is not None:
-            t3 = reference_table(mt, reference)
+            t3 = reference_records(mt, reference)
             (tmp / "table3.md").write_text(markdown_table(t3))
-            t3.to_csv(tmp / "table3.csv", index=False)
+            write_csv(tmp / "table3.csv", t3)
         (tmp / "provenance.json").write_text(
             json.dumps(provenance(result, scenario, extra), indent=1)
         )
