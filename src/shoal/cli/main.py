@@ -383,7 +383,7 @@ def _run_and_write(
     scenario, spec, path, options, overrides, folder, t_load, all_readings, plot, report, wide
 ) -> None:
     """The body of `shoal run` once the output folder is checked and locked."""
-    from shoal.report.metrics import metrics_table, reference_table
+    from shoal.report.metrics import metrics_records, reference_records
     from shoal.report.results import write_results
     from shoal.safety import OutputTargetError
     from shoal.scenario.toml import dump_spec
@@ -409,7 +409,7 @@ def _run_and_write(
         console.print(f"[red]DIVERGED[/red] {plain(result.failure_message(i))}")
 
     paper_set = _is_paper_set(scenario)
-    mt = metrics_table(result)
+    mt = metrics_records(result)  # records, not a DataFrame: `shoal run` needs no pandas
     for table in comparison_tables(mt, wide):
         console.print(table)
     console.print(vessel_table(mt))
@@ -417,12 +417,11 @@ def _run_and_write(
         console.print(f"[red]LOST[/red] {plain(line)}")
     reference = scenario.reference
     if reference is not None:
-        t3 = reference_table(mt, reference)
+        t3 = reference_records(mt, reference)
         for table in reference_tables(t3, reference, spec.baseline, wide):
             console.print(table)
         if reference.claims == "fu2021":
-            from shoal.report.html import claim_checks
-            from shoal.report.results import Results
+            from shoal.report.html import check_claims
             from shoal.scenario.definition import describe_scenario
 
             # the report's checks, on the same numbers: one definition, one rounding
@@ -432,12 +431,12 @@ def _run_and_write(
                 if result.diverged[i]
             }
             prov = {"scenario": describe_scenario(scenario), "diverged": diverged}
-            _print_claims(claim_checks(Results(Path(folder), None, mt, t3, prov)))
+            _print_claims(check_claims(mt, t3, prov))
 
     t_read = 0.0
     if all_readings and paper_set:
         t1 = time.perf_counter()
-        _print_readings(scenario, spec.baseline, options)
+        _print_readings(scenario, spec.baseline, options, result)
         t_read = time.perf_counter() - t1
 
     text = Path(path).read_bytes()
@@ -693,39 +692,58 @@ def _print_claims(checks) -> None:
     console.print(table)
 
 
-def _print_readings(scenario, chosen: str, options) -> None:
+def _print_readings(scenario, chosen: str, options, main=None) -> None:
+    """The table of the three baseline readings; ``main``: the scenario's own runs, done."""
     from dataclasses import replace
 
-    from shoal.report.metrics import metrics_table
+    from shoal.report.metrics import metrics_records
     from shoal.scenario.definition import BaselineReading, paper_schemes
 
     by_name = {s.name: s for s in scenario.schemes}
     sc = by_name["SC-ESO"]
     hgo_gain = by_name["HGO"].observer.gain
-    runs, labels = [], []
+    schemes, labels = [], []
     for reading in BaselineReading:
-        schemes = paper_schemes(reading, sc.observer, hgo_gain, sc.controller)
-        for s in schemes[1:]:
-            runs.append(scenario.run_for(s))
+        for s in paper_schemes(reading, sc.observer, hgo_gain, sc.controller)[1:]:
+            schemes.append(s)
             labels.append((reading.value, s.name))
-    runs.append(scenario.run_for(sc))
+    schemes.append(sc)
     labels.append(("all", "SC-ESO"))
-    res = _simulate(runs, replace(options, record_interval=0), "baseline readings")
-    mt = metrics_table(res)
+    # A scheme equal to one of the scenario's own (the chosen reading's, and SC-ESO)
+    # has run already, on the same scenario: its metrics are those rows. The engine's
+    # accumulators do not depend on the record interval (tests/test_run_speed.py
+    # checks the table against fresh runs), so this saves 4 of the 10 runs here.
+    own = list(scenario.schemes) if main is not None else []
+    done = {i: own.index(s) for i, s in enumerate(schemes) if s in own}
+    todo = [i for i in range(len(schemes)) if i not in done]
+    res = None
+    if todo:
+        runs = [scenario.run_for(schemes[i]) for i in todo]
+        res = _simulate(runs, replace(options, record_interval=0), "baseline readings")
+    main_mt = metrics_records(main) if done else []
+    new_mt = metrics_records(res) if res is not None else []
+
+    def rows_and_diverged(i):
+        if i in done:
+            k = done[i]
+            return [r for r in main_mt if r["run"] == k], bool(main.diverged[k])
+        j = todo.index(i)
+        return [r for r in new_mt if r["run"] == j], bool(res.diverged[j])
+
     vessels = "/".join(str(k + 1) for k in range(len(scenario.vessels)))
     # (the readings are documented in docs/reading-of-the-paper.md#baselines)
     table = Table(title=f"Baseline readings: IAE of y_e and x_e, vessels {vessels}")
     for col in ("reading", "scheme", "IAE y_e", "IAE x_e", "saturated (sway)", "diverged"):
         table.add_column(col, overflow="fold")
     for i, (reading, name) in enumerate(labels):
-        rows = mt[mt["run"] == i]
+        rows, diverged = rows_and_diverged(i)
         table.add_row(
             plain(reading + (" (shown above)" if reading == chosen else "")),
             plain(name),
-            "/".join(_fmt(v) for v in rows["iae_y"]),
-            "/".join(_fmt(v) for v in rows["iae_x"]),
-            "/".join(saturated_text(v) for v in rows["saturated_fraction_v"]),
-            "yes" if res.diverged[i] else "no",
+            "/".join(_fmt(r["iae_y"]) for r in rows),
+            "/".join(_fmt(r["iae_x"]) for r in rows),
+            "/".join(saturated_text(r["saturated_fraction_v"]) for r in rows),
+            "yes" if diverged else "no",
         )
     console.print(table)
 

@@ -30,14 +30,17 @@ def comparison_tables(mt, wide: bool = False, rmse: str = "integral") -> list[Ta
 
     Narrow (default, fits 100 columns for 4 schemes): one row per error and
     method, a column per scheme with its value and rank (1 = lowest). Wide: one
-    row per error, IAE and RMSE side by side per scheme, and the orders.
+    row per error, IAE and RMSE side by side per scheme, and the orders. ``mt`` is a
+    metrics table or its records (:func:`shoal.report.metrics.metrics_records`).
     """
-    from shoal.report.metrics import comparison_table
+    from shoal.report.metrics import comparison_records, records
 
-    ct = comparison_table(mt, rmse)
-    schemes = list(dict.fromkeys(mt["scheme"]))
+    mt = records(mt)
+    recs = comparison_records(mt, rmse)
+    schemes = list(dict.fromkeys(r["scheme"] for r in mt))
+    vessels = len({r["vessel"] for r in mt})
     title = (
-        f"Comparison of {len(schemes)} schemes over {mt['vessel'].nunique()} vessels: IAE and "
+        f"Comparison of {len(schemes)} schemes over {vessels} vessels: IAE and "
         f"RMSE ({rmse}) of x_e, y_e (m), psi_e (rad), |v_e| (m/s); (rank), 1 = lowest"
     )
     table = Table(title=title)
@@ -47,7 +50,7 @@ def comparison_tables(mt, wide: bool = False, rmse: str = "integral") -> list[Ta
         for name in schemes:
             table.add_column(plain(name), justify="right")
         table.add_column("best")
-        for r in ct.to_dict("records"):
+        for r in recs:
             table.add_row(
                 plain(r["error"]),
                 "IAE" if r["method"] == "IAE" else "RMSE",
@@ -60,7 +63,6 @@ def comparison_tables(mt, wide: bool = False, rmse: str = "integral") -> list[Ta
         table.add_column(f"{plain(name)} IAE / RMSE", justify="right")
     table.add_column("order (IAE)")
     table.add_column("order (RMSE)")
-    recs = ct.to_dict("records")
     for iae, rms in zip(recs[::2], recs[1::2], strict=True):
         table.add_row(
             plain(iae["error"]),
@@ -72,12 +74,16 @@ def comparison_tables(mt, wide: bool = False, rmse: str = "integral") -> list[Ta
 
 
 def vessel_table(mt) -> Table:
-    """Per scheme and vessel: peak commanded force, saturation, formation, distance, lost."""
+    """Per scheme and vessel: peak commanded force, saturation, formation, distance, lost.
+
+    ``mt`` is a metrics table or its records."""
+    from shoal.report.metrics import records
+
     table = Table(title="Per vessel (tau_c: commanded, before the actuator clip)")
     for col in ("scheme", "vessel", "peak |tau_c| u/v/r", "limit", "saturated u/v/r",
                 "t formation (s)", "min dist (m)", "lost"):  # fmt: skip
         table.add_column(col, overflow="fold")  # wrapped, never cut with an ellipsis
-    for r in mt.to_dict("records"):
+    for r in records(mt):
         peak = "/".join(f"{r[f'peak_tau_c_{c}']:.3g}" for c in "uvr")
         lim = "/".join(_fmt(r[f"tau_max_{c}"]) for c in "uvr")
         sat = "/".join(saturated_text(r[f"saturated_fraction_{c}"]) for c in "uvr")
@@ -98,8 +104,10 @@ def saturated_text(fraction: float) -> str:
 
 def lost_lines(mt) -> list[str]:
     """One line per lost vessel: scheme, vessel, when and why (see shoal.report.metrics)."""
+    from shoal.report.metrics import records
+
     out = []
-    for r in mt.to_dict("records"):
+    for r in records(mt):
         if not r["lost"]:
             continue
         if r["diverged"]:
@@ -115,7 +123,13 @@ def lost_lines(mt) -> list[str]:
 
 
 def reference_tables(t3, reference, reading: str, wide: bool = False) -> list[Table]:
-    """Rich tables of our values beside the reference's (the paper's Table 3 for paper.toml)."""
+    """Rich tables of our values beside the reference's (the paper's Table 3 for paper.toml).
+
+    ``t3`` is a reference table or its records
+    (:func:`shoal.report.metrics.reference_records`)."""
+    from shoal.report.metrics import records
+
+    t3 = records(t3)
     label, first = reference.label, reference.schemes[0]
     schemes = list(reference.schemes)
     name = "Table 3" if reference.claims == "fu2021" else plain(reference.title)
@@ -126,7 +140,7 @@ def reference_tables(t3, reference, reading: str, wide: bool = False) -> list[Ta
         table.add_column(plain(s), justify="right")
     table.add_column(f"{plain(first)} vs {label}", justify="right")
     table.add_column(f"order ours | {label}" if wide else "order ours")
-    for _, values in t3.iterrows():
+    for values in t3:
         rel = values[f"{first} vs {label}"]
         order = values["ours order"]
         if wide:
@@ -138,10 +152,10 @@ def reference_tables(t3, reference, reading: str, wide: bool = False) -> list[Ta
             f"{rel:+.1%}" if np.isfinite(rel) else "-",
             plain(order),
         )
-    best = int(t3[f"{first} best"].sum())
+    best = int(sum(bool(r[f"{first} best"]) for r in t3))
     ref_best = reference.best_rows
     if ref_best is None:
-        ref_best = int(sum(str(o).split(" < ")[0] == first for o in t3[f"{label} order"]))
+        ref_best = int(sum(str(r[f"{label} order"]).split(" < ")[0] == first for r in t3))
     note = Table.grid()
     note.add_row(
         f"{plain(first)} lowest in {best} of {len(t3)} rows ({label}: {ref_best} of {len(t3)})."

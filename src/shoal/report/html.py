@@ -35,6 +35,7 @@ from shoal.usertext import html_text
 __all__ = [
     "Check",
     "claim_checks",
+    "check_claims",
     "build_report",
     "write_report",
     "saturated_text",
@@ -68,18 +69,22 @@ def reference_info(results: Results) -> dict | None:
     A results folder from before ``[reference]`` (no such key) with a Table 3
     counts as the paper's.
     """
-    scen = results.provenance.get("scenario") or {}
+    return _reference_of(results.provenance, results.table3 is not None)
+
+
+def _reference_of(provenance: dict, has_table3: bool) -> dict | None:
+    scen = provenance.get("scenario") or {}
     if "reference" in scen:
         return scen["reference"]
-    if results.table3 is not None:
+    if has_table3:
         from shoal.report.metrics import FU2021
 
         return FU2021.describe()
     return None
 
 
-def _observer_of(results: Results, scheme: str) -> str | None:
-    for s in (results.provenance.get("scenario") or {}).get("schemes") or []:
+def _observer_of(provenance: dict, scheme: str) -> str | None:
+    for s in (provenance.get("scenario") or {}).get("schemes") or []:
         if s.get("name") == scheme:
             return s.get("observer")
     return None
@@ -115,8 +120,20 @@ class Check:
     passed: bool | None
 
 
-def _rows(mt, scheme):
-    return mt[mt["scheme"] == scheme].sort_values("vessel")
+def _rows(mt: list[dict], scheme: str) -> list[dict]:
+    # a scheme's rows by vessel (a stable sort, as pandas' sort_values of one column)
+    return sorted((r for r in mt if r["scheme"] == scheme), key=lambda r: r["vessel"])
+
+
+def _nanmin(values) -> float:
+    # the least of the finite-or-infinite values, NaN if none (as pandas' Series.min)
+    kept = [float(v) for v in values if v == v]
+    return min(kept) if kept else math.nan
+
+
+def _true(value) -> bool:
+    # a flag from a fresh table (bool) or from a CSV read back ("True"/"False" or bool)
+    return str(value).lower() == "true"
 
 
 def _fmt(v, digits=4) -> str:
@@ -138,16 +155,26 @@ def claim_checks(results: Results, main: str | None = None) -> list[Check]:
     "fu2021"``): for any other scenario the list is empty. ``main`` is the
     scheme of the per-scheme claims (default SC-ESO, else the first).
     """
-    ref = reference_info(results)
+    return check_claims(results.metrics, results.table3, results.provenance, main)
+
+
+def check_claims(metrics, table3, provenance: dict, main: str | None = None) -> list[Check]:
+    """:func:`claim_checks` from the parts of a results folder: ``metrics`` (a metrics table
+    or its records), ``table3`` (the reference table or its records, or None) and the
+    provenance record. ``shoal run`` calls it before the folder is written."""
+    from shoal.report.metrics import records
+
+    ref = _reference_of(provenance, table3 is not None)
     if ref is None or ref.get("claims") != "fu2021":
         return []
-    mt = results.metrics
-    names = results.schemes
-    div = results.diverged()
+    mt = records(metrics)
+    t3 = records(table3) if table3 is not None else None
+    names = list(dict.fromkeys(r["scheme"] for r in mt))
+    div = dict(provenance.get("diverged") or {})
     if main is None:
         main = "SC-ESO" if "SC-ESO" in names else (names[0] if names else None)
     checks = []
-    opts = (results.provenance.get("scenario") or {}).get("options") or {}
+    opts = (provenance.get("scenario") or {}).get("options") or {}
     ok_main = main is not None and main in names and main not in div
 
     # 1. formation in about 75 s: the last vessel, within the stated tolerance
@@ -158,7 +185,7 @@ def claim_checks(results: Results, main: str | None = None) -> list[Check]:
         f"{FORMATION_TIME:g} +- {FORMATION_TOLERANCE:g} s, i.e. {lo:g} to {hi:g} s)"
     )
     if ok_main:
-        t = _rows(mt, main)["time_to_formation"].to_numpy(dtype=float)
+        t = np.array([r["time_to_formation"] for r in _rows(mt, main)], dtype=float)
         last = float(np.max(t)) if np.all(np.isfinite(t)) else math.nan
         measured = "last time outside: " + " / ".join(_fmt(x) + " s" for x in t)
         if not math.isfinite(last):
@@ -176,24 +203,24 @@ def claim_checks(results: Results, main: str | None = None) -> list[Check]:
     if ok_main:
         over = []
         r = _rows(mt, main)
-        for row in r.to_dict("records"):
+        for row in r:
             for ch in "uvr":
                 peak, lim = row[f"peak_tau_c_{ch}"], row[f"tau_max_{ch}"]
                 if not (peak <= lim * (1 + 1e-12)):
                     over.append(f"vessel {row['vessel']} {ch}: {_fmt(peak)} > {_fmt(lim)}")
-        peaks = r[[f"peak_tau_c_{c}" for c in "uvr"]].to_numpy(dtype=float)
+        peaks = np.array([[row[f"peak_tau_c_{c}"] for c in "uvr"] for row in r], dtype=float)
+        limits = np.array([[row[f"tau_max_{c}"] for c in "uvr"] for row in r], dtype=float)
         measured = "; ".join(over) if over else (
             "peak |tau_c| u/v/r: " + "/".join(_fmt(x) for x in np.max(peaks, axis=0))
-            + " against limits " + "/".join(_fmt(r[f"tau_max_{c}"].min()) for c in "uvr")
+            + " against limits " + "/".join(_fmt(_nanmin(x)) for x in limits.T)
         )  # fmt: skip
         checks.append(Check(claim, measured, not over))
     else:
         checks.append(Check(claim, f"{main}: diverged or absent", False))
 
     # 3. SC-ESO lowest in (nearly) every row of Table 3
-    t3 = results.table3
     if t3 is not None and len(t3) and {"SC-ESO", "ESO", "HGO", "none"} <= set(names):
-        best = int(t3["SC-ESO best"].astype(str).str.lower().eq("true").sum())
+        best = sum(_true(r["SC-ESO best"]) for r in t3)
         checks.append(
             Check(
                 "SC-ESO has the lowest IAE/RMSE in nearly every row of Table 3 (paper: 16 of 18; "
@@ -202,7 +229,7 @@ def claim_checks(results: Results, main: str | None = None) -> list[Check]:
                 best >= 16,
             )
         )
-        same = int((t3["ours order"] == t3["paper order"]).sum())
+        same = sum(r["ours order"] == r["paper order"] for r in t3)
         checks.append(
             Check(
                 "The four schemes rank as in the paper's Table 3, row by row (pass: at least 16 "
@@ -223,12 +250,12 @@ def claim_checks(results: Results, main: str | None = None) -> list[Check]:
         f"The estimation error is mostly under {thr:g} N after the transient ({main}, "
         f"t > {transient:g} s; pass: under it over half of the time, every vessel)"
     )
-    if ok_main and _observer_of(results, main) == "none":
+    if ok_main and _observer_of(provenance, main) == "none":
         checks.append(Check(claim, f"{main} has no observer: nothing is estimated", None))
     elif ok_main:
         r = _rows(mt, main)
-        frac = r["est_fraction_below_after"].to_numpy(dtype=float)
-        mean = r["est_mean_after"].to_numpy(dtype=float)
+        frac = np.array([row["est_fraction_below_after"] for row in r], dtype=float)
+        mean = np.array([row["est_mean_after"] for row in r], dtype=float)
         if np.all(np.isfinite(frac)):
             checks.append(
                 Check(
@@ -248,7 +275,7 @@ def claim_checks(results: Results, main: str | None = None) -> list[Check]:
 
     # 5. without observer and saturation, vessels come close to colliding
     if "none" in names and "none" not in div:
-        d = _rows(mt, "none")["min_distance"].to_numpy(dtype=float)
+        d = np.array([r["min_distance"] for r in _rows(mt, "none")], dtype=float)
         dmin = float(np.nanmin(d)) if np.isfinite(d).any() else math.nan
         ok = bool(np.isfinite(dmin) and dmin < HULL_LENGTH)
         checks.append(
