@@ -383,8 +383,7 @@ def _run_and_write(
     scenario, spec, path, options, overrides, folder, t_load, all_readings, plot, report, wide
 ) -> None:
     """The body of `shoal run` once the output folder is checked and locked."""
-    from shoal.report.metrics import metrics_records, reference_records
-    from shoal.report.results import write_results
+    from shoal.report.results import results_folder
     from shoal.safety import OutputTargetError
     from shoal.scenario.toml import dump_spec
 
@@ -407,6 +406,66 @@ def _run_and_write(
     )
     for i in np.flatnonzero(result.diverged):
         console.print(f"[red]DIVERGED[/red] {plain(result.failure_message(i))}")
+
+    # timeseries.nc is written (on a thread of its own) while the tables are
+    # printed and the readings run; the other files when they are done
+    stage = "open"
+    try:
+        with results_folder(result, folder, scenario, command="shoal run", lock=False) as extra:
+            stage = "print"
+            t_read = _print_results(scenario, spec, options, result, all_readings, wide)
+            text = Path(path).read_bytes()
+            extra.update(
+                {
+                    "command": "shoal run",
+                    "scenario_file": str(path),
+                    "scenario_file_sha256": hashlib.sha256(text).hexdigest(),
+                    "overrides": {k: v for k, v in overrides.items() if v is not None},
+                    "scenario_toml": dump_spec(spec),
+                    "timings_s": {
+                        "load_and_validate": t_load,
+                        "simulate_wall": t_sim,
+                        "kernel": result.wall_time,
+                        "baseline_readings": t_read,
+                    },
+                }
+            )
+            stage = "write"
+    except OutputTargetError as exc:  # the folder changed during the run
+        raise _bad_input(str(exc)) from None
+    except (OSError, RuntimeError) as exc:  # disk full, netCDF/HDF5 errors
+        if stage == "print":  # not an error of the writing
+            raise
+        console.print(
+            f"[red]FAILED[/red]: could not write {plain(str(folder))} ({plain(str(exc))}); "
+            "nothing was written, an existing folder was left as it was"
+        )
+        raise typer.Exit(EXIT_FAILED) from None
+    console.print(f"results written to [bold]{plain(str(folder))}[/bold]")
+    if plot or report:
+        from shoal.report.results import load_results
+
+        res = load_results(folder)
+        try:
+            if plot and res.dataset is not None:
+                from shoal.report.figures import plot_results
+
+                files = plot_results(res)
+                console.print(f"{len(files)} figures written to {plain(str(files[0].parent))}")
+            if report:
+                from shoal.report.html import write_report
+
+                console.print(f"report written to {plain(str(write_report(res)))}")
+        except (ValueError, OSError) as exc:
+            raise _bad_input(str(exc)) from None
+    if result.diverged.any():
+        raise typer.Exit(EXIT_FAILED)
+
+
+def _print_results(scenario, spec, options, result, all_readings: bool, wide: bool) -> float:
+    """The tables of `shoal run` (comparison, per vessel, lost, reference, claims, readings);
+    returns the time the baseline readings took (s)."""
+    from shoal.report.metrics import metrics_records, reference_records
 
     paper_set = _is_paper_set(scenario)
     mt = metrics_records(result)  # records, not a DataFrame: `shoal run` needs no pandas
@@ -438,50 +497,7 @@ def _run_and_write(
         t1 = time.perf_counter()
         _print_readings(scenario, spec.baseline, options, result)
         t_read = time.perf_counter() - t1
-
-    text = Path(path).read_bytes()
-    extra = {
-        "command": "shoal run",
-        "scenario_file": str(path),
-        "scenario_file_sha256": hashlib.sha256(text).hexdigest(),
-        "overrides": {k: v for k, v in overrides.items() if v is not None},
-        "scenario_toml": dump_spec(spec),
-        "timings_s": {
-            "load_and_validate": t_load,
-            "simulate_wall": t_sim,
-            "kernel": result.wall_time,
-            "baseline_readings": t_read,
-        },
-    }
-    try:
-        folder = write_results(result, folder, scenario, extra=extra, lock=False)
-    except OutputTargetError as exc:  # the folder changed during the run
-        raise _bad_input(str(exc)) from None
-    except (OSError, RuntimeError) as exc:  # disk full, netCDF/HDF5 errors
-        console.print(
-            f"[red]FAILED[/red]: could not write {plain(str(folder))} ({plain(str(exc))}); "
-            "nothing was written, an existing folder was left as it was"
-        )
-        raise typer.Exit(EXIT_FAILED) from None
-    console.print(f"results written to [bold]{plain(str(folder))}[/bold]")
-    if plot or report:
-        from shoal.report.results import load_results
-
-        res = load_results(folder)
-        try:
-            if plot and res.dataset is not None:
-                from shoal.report.figures import plot_results
-
-                files = plot_results(res)
-                console.print(f"{len(files)} figures written to {plain(str(files[0].parent))}")
-            if report:
-                from shoal.report.html import write_report
-
-                console.print(f"report written to {plain(str(write_report(res)))}")
-        except (ValueError, OSError) as exc:
-            raise _bad_input(str(exc)) from None
-    if result.diverged.any():
-        raise typer.Exit(EXIT_FAILED)
+    return t_read
 
 
 @app.command()

@@ -21,7 +21,9 @@ import hashlib
 import json
 import os
 import platform
+import threading
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -40,6 +42,7 @@ if TYPE_CHECKING:
 __all__ = [
     "to_dataset",
     "write_results",
+    "results_folder",
     "write_netcdf",
     "write_csv",
     "markdown_table",
@@ -141,6 +144,9 @@ def to_dataset(result: BatchResult) -> xr.Dataset:
     return ds
 
 
+_HDF5 = threading.Lock()  # one netCDF writer at a time in this process (HDF5 is not reentrant)
+
+
 def write_netcdf(result: BatchResult, path: str | os.PathLike) -> None:
     """Write :func:`to_dataset` of ``result`` to ``path`` as netCDF-4, with netCDF4 itself.
 
@@ -149,16 +155,22 @@ def write_netcdf(result: BatchResult, path: str | os.PathLike) -> None:
     same calls in the same order as xarray makes (global attributes, the
     dimensions in order of first use, then each variable created, given its
     attributes and written; floats with a NaN fill value, text as
-    variable-length strings), without importing xarray (and dask).
+    variable-length strings), without importing xarray (and dask). One such
+    writer at a time in this process (a lock).
     """
-    import netCDF4
-
     attrs, data, coords = _layout(result)
     variables = data + coords
     sizes = {}
     for _, dims, values, _ in variables:
         for dim, n in zip(dims, np.shape(values), strict=True):
             sizes.setdefault(dim, n)
+    with _HDF5:
+        _write_netcdf(path, attrs, sizes, variables)
+
+
+def _write_netcdf(path, attrs: dict, sizes: dict, variables: list) -> None:
+    import netCDF4
+
     nc = netCDF4.Dataset(path, mode="w", format="NETCDF4", clobber=True)
     try:
         for key, value in attrs.items():
@@ -406,26 +418,70 @@ def write_results(
     :class:`shoal.safety.OutputTargetError` before anything is written.
     ``lock=False`` when the caller already holds :func:`shoal.safety.folder_lock`.
     """
-    folder = Path(folder)
     command = (extra or {}).get("command", "shoal.write_results")
+    with results_folder(result, folder, scenario, command=command, lock=lock) as more:
+        more.update(extra or {})
+    return Path(folder)
+
+
+@contextlib.contextmanager
+def results_folder(
+    result: BatchResult,
+    folder: str | os.PathLike,
+    scenario=None,
+    *,
+    command: str = "shoal.write_results",
+    lock: bool = True,
+) -> Iterator[dict]:
+    """:func:`write_results` as a block: ``timeseries.nc`` is written on a thread of its
+    own while the block runs; the block fills in the provenance extras (the dict it is
+    given); the other files are written when it ends, and the folder is put in place.
+
+    ``shoal run`` prints its tables and runs the baseline readings in the block:
+    the netCDF writing (zlib, in netCDF4's C code, which releases the GIL) then
+    uses a core the engine leaves idle. The file is the same as written alone
+    (one writer, the same calls in the same order). If the block raises (an
+    error, :class:`shoal.safety.Interrupted`), the thread is waited for (signals
+    held back meanwhile) and the temporary folder removed: ``folder`` is left as it was.
+    """
+    folder = Path(folder)
     with atomic_folder(folder, "results", command, lock=lock) as tmp:
+        error: list[BaseException] = []
+
+        def netcdf() -> None:
+            try:
+                write_netcdf(result, tmp / "timeseries.nc")
+            except BaseException as exc:  # re-raised in the caller's thread
+                error.append(exc)
+
+        writer = None
         if result.time.size:
-            write_netcdf(result, tmp / "timeseries.nc")
-        mt = metrics_records(result)
-        write_csv(tmp / "metrics.csv", mt)
-        (tmp / "metrics.json").write_text(json.dumps(_jsonable(mt), indent=1))
-        # the reference table only where the scenario declares one (without a
-        # scenario, from Python: the paper's Table 3 when its four schemes ran)
-        if scenario is not None:
-            reference = getattr(scenario, "reference", None)
-        else:
-            labels = {r.label for r in result.runs}
-            reference = FU2021 if set(FU2021.schemes) <= labels else None
-        if reference is not None:
-            t3 = reference_records(mt, reference)
-            (tmp / "table3.md").write_text(markdown_table(t3))
-            write_csv(tmp / "table3.csv", t3)
-        (tmp / "provenance.json").write_text(
-            json.dumps(provenance(result, scenario, extra), indent=1)
-        )
-    return folder
+            writer = threading.Thread(target=netcdf, name="shoal-timeseries.nc", daemon=True)
+            writer.start()
+        try:
+            extra: dict = {}
+            yield extra
+            mt = metrics_records(result)
+            write_csv(tmp / "metrics.csv", mt)
+            (tmp / "metrics.json").write_text(json.dumps(_jsonable(mt), indent=1))
+            # the reference table only where the scenario declares one (without a
+            # scenario, from Python: the paper's Table 3 when its four schemes ran)
+            if scenario is not None:
+                reference = getattr(scenario, "reference", None)
+            else:
+                labels = {r.label for r in result.runs}
+                reference = FU2021 if set(FU2021.schemes) <= labels else None
+            if reference is not None:
+                t3 = reference_records(mt, reference)
+                (tmp / "table3.md").write_text(markdown_table(t3))
+                write_csv(tmp / "table3.csv", t3)
+            (tmp / "provenance.json").write_text(
+                json.dumps(provenance(result, scenario, extra), indent=1)
+            )
+        finally:
+            if writer is not None:
+                # never leave a thread writing into a folder that is being removed
+                with safety.deferred_signals():
+                    writer.join()
+        if error:
+            raise error[0]
