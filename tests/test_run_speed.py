@@ -341,3 +341,56 @@ def test_shoal_run_reports_a_failed_netcdf_write_in_one_line(work, monkeypatch):
     assert "could not write res" in res.output and "No space left" in res.output
     assert "baseline readings" in res.output.lower()  # the readings ran meanwhile
     assert list(work.iterdir()) == []
+
+
+# A shoal run whose timeseries.nc writer (on its thread) says it started, by the
+# file named in argv[1], and then takes 1.5 s more: a signal lands while it writes.
+_SLOW_NETCDF = r"""
+import pathlib, sys, time
+from shoal import safety
+safety.install_signal_handlers()
+import shoal._main as entry
+import shoal.report.results as output
+real = output.write_netcdf
+def slow(*args, **kwargs):
+    pathlib.Path(sys.argv[1]).write_text("writing")
+    time.sleep(1.5)
+    return real(*args, **kwargs)
+output.write_netcdf = slow
+entry.main(sys.argv[2:])
+"""
+
+
+@pytest.mark.parametrize("second", [False, True])
+def test_a_signal_while_timeseries_is_written_leaves_the_old_folder(tmp_path, second):
+    (tmp_path / "home").mkdir()
+    work = tmp_path / "work"
+    work.mkdir()
+    env = _env(tmp_path)
+    fast = ["--t-end", "1"]
+    first = subprocess.run(
+        [sys.executable, "-m", "shoal", "run", "--output", "res", *fast],
+        cwd=work, env=env, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert first.returncode == 0, first.stderr
+    before = {p.name: p.read_bytes() for p in (work / "res").iterdir()}
+    ready = tmp_path / "ready"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _SLOW_NETCDF, str(ready), "run", "--output", "res", *fast],
+        cwd=work, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    end = time.monotonic() + 120
+    while not ready.exists() and proc.poll() is None and time.monotonic() < end:
+        time.sleep(0.005)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGINT)
+    if second:  # an impatient second Ctrl-C while the thread is waited for
+        time.sleep(0.2)
+        proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, (out[-2000:], err[-2000:])
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "interrupted by SIGINT; nothing was written" in lines[0], err
+    assert "results written" not in out
+    assert sorted(p.name for p in work.iterdir()) == ["res"]  # no temporary folder, no lock
+    assert {p.name: p.read_bytes() for p in (work / "res").iterdir()} == before
