@@ -144,7 +144,7 @@ def to_dataset(result: BatchResult) -> xr.Dataset:
     return ds
 
 
-_HDF5 = threading.Lock()  # one netCDF writer at a time in this process (HDF5 is not reentrant)
+_HDF5 = threading.Lock()  # one netCDF writer at a time in the process (netCDF-C: not thread-safe)
 
 
 def write_netcdf(result: BatchResult, path: str | os.PathLike) -> None:
