@@ -96,11 +96,16 @@ def main() -> None:
     print(f"  shoal run CPU (user + system): median {statistics.median(cpus):.3f} s")
     print("  all wall times: " + ", ".join(f"{w:.3f}" for w in walls))
     keys = list(dict.fromkeys(k for p in phases for k in p))
+    notes = {
+        "load_and_validate": " (includes importing the engine: numba, the cached kernels)",
+        "simulate_wall": " (the scenario's runs)",
+        "kernel": " (of those, inside the compiled kernel)",
+    }
     for k in keys:
         vals = [p[k] for p in phases if isinstance(p.get(k), int | float)]
         if vals:
             m = statistics.median(vals)
-            print(f"  phase {k}: median {m:.3f} s ({m / b:.1f}x the baseline)")
+            print(f"  phase {k}: median {m:.3f} s ({m / b:.1f}x the baseline){notes.get(k, '')}")
     rest = med - sum(statistics.median([p.get(k, 0.0) for p in phases]) for k in
                      ("load_and_validate", "simulate_wall", "baseline_readings"))  # fmt: skip
     print(f"  the rest (start, imports, tables, writing): {rest:.3f} s")
@@ -109,6 +114,8 @@ def main() -> None:
         for name, s in costs:
             print(f"    {name:24s} {s:.3f} s")
     print(f"  load average now: {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    if os.environ.get("PYTHONDONTWRITEBYTECODE"):
+        print("  (PYTHONDONTWRITEBYTECODE is set: shoal's modules are compiled at every start)")
 
 
 if __name__ == "__main__":
