@@ -1,26 +1,32 @@
 """Benchmark of the simulation engine (run on demand: ``python benchmarks/bench_engine.py``).
 
-Measures, in one run, on this machine:
+Measures, in one run, on this machine, and prints each figure with its ratio:
 
-1. one SC-ESO paper run (3 vessels, 100 pi s, dt 0.01) with the compiled
-   engine (best of several, after compilation) against the plain NumPy
-   step-by-step implementation of the same closed loop
-   (``benchmarks/numpy_baseline.py``), and checks they agree;
-2. a batch of perturbed paper runs (plant coefficients +/-5% per vessel,
-   disturbance phases uniform) on one thread and on all cores: runs per second;
-3. the on-disk compile cache: a fresh process that imports shoal and runs the
-   paper scenario must load the kernel from the cache (no compilation).
-
-Figures are reported as absolute times and as ratios to the NumPy baseline
-measured in the same run.
+1. the C yardstick (``--c-yardstick PATH`` to its ``bench_limit.sh``, or the environment
+   variable ``SHOAL_C_YARDSTICK``): a scalar C implementation of the same SC-ESO loop,
+   built and timed in this run (single run, and a batch on 2 threads);
+2. one SC-ESO paper run (3 vessels, 100 pi s, dt 0.01) with the compiled engine (best of
+   several, after compilation), against C and, unless ``--skip-numpy``, against the plain
+   NumPy step-by-step implementation (``benchmarks/numpy_baseline.py``);
+3. a batch of perturbed paper runs (plant coefficients +/-5% per vessel, disturbance
+   phases uniform) on all cores and on one thread: runs per second, against C;
+4. a coupled fleet of 10 vessels (the fleet step, every vessel's controller handed the
+   fleet's measurements): cost per vessel-step against the uncoupled paper run's;
+5. sampled-data control at T_c = 0.05 s against continuous control (same run);
+6. a batch of 10,000 runs without records in a fresh process: its peak memory, against a
+   batch of 1,000 (``--skip-10k`` to leave it out);
+7. the on-disk compile cache: a fresh process that imports shoal and runs the paper
+   scenario must load every scheme's kernel from the cache (no compilation).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import time
@@ -33,6 +39,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import shoal  # noqa: E402
+from shoal.control.controllers import _backstepping  # noqa: E402
 from shoal.engine.options import SimulationOptions  # noqa: E402
 from shoal.engine.simulation import simulate  # noqa: E402
 from shoal.model.disturbances import PAPER_DISTURBANCE, DisturbanceModel  # noqa: E402
@@ -74,38 +81,108 @@ def time_best(fn, repeat: int) -> float:
 
 
 CHILD = r"""
-import time, json
+import time, json, sys
 t0 = time.perf_counter()
 import shoal
-from shoal.engine.kernel import _simulate_batch
+from shoal.engine import codegen
 t1 = time.perf_counter()
 sc = shoal.paper_scenario()
 res = shoal.run_scenario(sc.with_options(record_interval=0))
 t2 = time.perf_counter()
-print(json.dumps({"import_s": t1 - t0, "first_run_s": t2 - t1,
-                  "cache_hits": sum(_simulate_batch.stats.cache_hits.values()),
-                  "cache_misses": sum(_simulate_batch.stats.cache_misses.values())}))
+mods = list(codegen._LOADED.values())
+print(json.dumps({"import_s": t1 - t0, "first_run_s": t2 - t1, "schemes": len(mods),
+                  "cache_hits": sum(sum(m.advance_batch.stats.cache_hits.values()) for m in mods),
+                  "cache_misses": sum(sum(m.advance_batch.stats.cache_misses.values())
+                                      for m in mods)}))
 """
+
+MEMORY_CHILD = r"""
+import json, resource, sys
+sys.path.insert(0, sys.argv[2])
+from bench_engine import perturbed_runs
+from shoal.engine.options import SimulationOptions
+from shoal.engine.simulation import simulate
+n = int(sys.argv[1])
+runs = perturbed_runs(n)
+opts = SimulationOptions(record_interval=0, t_end=10.0)
+simulate(runs[:2], opts)
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+res = simulate(runs, opts)
+after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(json.dumps({"runs": n, "peak_rss_mib": after / 1024, "rss_before_mib": before / 1024,
+                  "diverged": int(res.diverged.sum())}))
+"""
+
+
+@dataclasses.dataclass(frozen=True)
+class FleetBackstepping(shoal.Backstepping):
+    """The paper's controller on the fleet path (declared coupled; it reads its own row)."""
+
+    coupled = True
+
+    def kernel(self):
+        return _fleet_backstepping
+
+
+@shoal.kernel
+def _fleet_backstepping(p, m, t, meas, ref, theta_hat, fleet, i, out):
+    _backstepping(p, m, t, fleet[i], ref, theta_hat, out)
+
+
+def fleet_run(n_vessels: int) -> shoal.Run:
+    """The SC-ESO paper run with n_vessels followers in a column, on the fleet path."""
+    sc = shoal.paper_scenario()
+    base = sc.run_for(sc.schemes[0])
+    ctrl = base.controller
+    fields = {f.name: getattr(ctrl, f.name) for f in dataclasses.fields(ctrl)}
+    offsets = np.array([[-5.0 * k, 5.0 * ((k % 3) - 1), 0.0] for k in range(n_vessels)])
+    eta0 = np.array([[-10.0 - 5.0 * k, 46.0 + 5.0 * ((k % 3) - 1), 0.0] for k in range(n_vessels)])
+    return replace(
+        base, nominal=[base.nominal[0]] * n_vessels, plant=[base.plant[0]] * n_vessels,
+        eta0=eta0, nu0=np.zeros((n_vessels, 3)), offsets=offsets,
+        tau_max=base.tau_max[0], tau_min=None, disturbance=base.disturbance[0],
+        controller=FleetBackstepping(**fields),
+    )  # fmt: skip
+
+
+def c_yardstick(path: str | None, batch: int) -> dict:
+    """Run the C yardstick's script; {} when none is given."""
+    if not path:
+        return {}
+    out = subprocess.run(["bash", path, str(batch)], capture_output=True, text=True, check=True)
+    m = re.search(r"c_single_ms=([\d.]+) c_batch_runs_per_s=([\d.]+)", out.stdout)
+    if not m:
+        raise SystemExit(f"the C yardstick printed no figures: {out.stdout!r} {out.stderr!r}")
+    return {"c_single_ms": float(m.group(1)), "c_batch_runs_per_s": float(m.group(2))}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--batch", type=int, default=1000, help="perturbed runs in the batch")
+    ap.add_argument(
+        "--c-yardstick",
+        default=os.environ.get("SHOAL_C_YARDSTICK"),
+        help="the C yardstick's bench_limit.sh (default: $SHOAL_C_YARDSTICK)",
+    )
     ap.add_argument("--skip-numpy", action="store_true", help="skip the ~40-90 s NumPy baseline")
+    ap.add_argument("--skip-10k", action="store_true", help="skip the 10,000-run memory check")
     ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
-    args = ap.parse_args()
+    args = ap.parse_args()  # fmt: skip
     figures: dict = {"cpu_count": os.cpu_count()}
 
     sc = shoal.paper_scenario()
     run = sc.run_for(sc.schemes[0])
     opts = SimulationOptions(record_interval=0)
     simulate(run, opts)  # compile or load from cache
-    t_one = time_best(lambda: simulate(run, opts), 7)
-    t_one_1 = time_best(lambda: simulate(run, replace(opts, threads=1)), 7)
-    figures["numba_one_run_s"] = t_one
-    figures["numba_one_run_1thread_s"] = t_one_1
-    print(f"compiled engine, one SC-ESO paper run: {1e3 * t_one:.1f} ms "
-          f"({1e3 * t_one_1:.1f} ms on one thread)")  # fmt: skip
+    c = c_yardstick(args.c_yardstick, args.batch)
+    figures.update(c)
+    t_one = time_best(lambda: simulate(run, opts), 9)
+    figures["one_run_s"] = t_one
+    line = f"one SC-ESO paper run: {1e3 * t_one:.1f} ms"
+    if c:
+        figures["one_run_vs_c"] = 1e3 * t_one / c["c_single_ms"]
+        line += f"; C {c['c_single_ms']:.1f} ms: {figures['one_run_vs_c']:.2f}x C's time"
+    print(line)
 
     if not args.skip_numpy:
         from numpy_baseline import simulate_paper_numpy
@@ -134,17 +211,54 @@ def main() -> None:
         batch_one_thread_runs_per_s=args.batch / t_1, parallel_speedup=t_1 / t_all,
         batch_diverged=int(res_all.diverged.sum()), batch_equal_across_threads=bool(same),
     )  # fmt: skip
-    print(f"batch of {args.batch} perturbed runs: {t_all:.1f} s on all cores = "
-          f"{args.batch / t_all:.1f} runs/s; one thread {args.batch / t_1:.1f} runs/s "
-          f"(speed-up {t_1 / t_all:.2f}x); diverged {int(res_all.diverged.sum())}; "
-          f"identical numbers across thread counts: {same}")  # fmt: skip
+    line = (f"batch of {args.batch} perturbed runs: {t_all:.1f} s on all cores = "
+            f"{args.batch / t_all:.1f} runs/s; one thread {args.batch / t_1:.1f} runs/s "
+            f"(speed-up {t_1 / t_all:.2f}x); diverged {int(res_all.diverged.sum())}; "
+            f"identical numbers across thread counts: {same}")  # fmt: skip
+    if c:
+        figures["batch_vs_c"] = figures["batch_runs_per_s"] / c["c_batch_runs_per_s"]
+        line += (f"; C {c['c_batch_runs_per_s']:.1f} runs/s: {figures['batch_vs_c']:.2f}x "
+                 "C's runs/s")  # fmt: skip
+    print(line)
+
+    n_steps = opts.n_steps
+    fleet = fleet_run(10)
+    simulate(fleet, opts)
+    t_fleet = time_best(lambda: simulate(fleet, opts), 5)
+    per_fleet = t_fleet / (10 * n_steps)
+    per_paper = t_one / (3 * n_steps)
+    figures.update(fleet10_run_s=t_fleet, fleet10_per_vessel_step_ns=1e9 * per_fleet,
+                   paper_per_vessel_step_ns=1e9 * per_paper,
+                   fleet_vs_uncoupled=per_fleet / per_paper)  # fmt: skip
+    print(f"coupled fleet of 10 vessels: {1e3 * t_fleet:.1f} ms a run = "
+          f"{1e9 * per_fleet:.0f} ns per vessel-step against the uncoupled paper run's "
+          f"{1e9 * per_paper:.0f} ns: {per_fleet / per_paper:.2f}x")  # fmt: skip
+
+    sampled = replace(opts, control_period=0.05)
+    simulate(run, sampled)
+    t_sampled = time_best(lambda: simulate(run, sampled), 9)
+    figures.update(sampled_run_s=t_sampled, sampled_vs_continuous=t_sampled / t_one)
+    print(f"sampled-data control at T_c = 0.05 s: {1e3 * t_sampled:.1f} ms a paper run, "
+          f"{t_sampled / t_one:.2f}x continuous control's time")  # fmt: skip
+
+    if not args.skip_10k:
+        mem = []
+        for n in (1000, 10_000):
+            out = subprocess.check_output(
+                [sys.executable, "-c", MEMORY_CHILD, str(n), str(HERE)], text=True
+            )
+            mem.append(json.loads(out.strip().splitlines()[-1]))
+        figures["memory"] = mem
+        print(f"batch without records (t_end 10 s), peak memory: {mem[0]['peak_rss_mib']:.0f} "
+              f"MiB for 1,000 runs, {mem[1]['peak_rss_mib']:.0f} MiB for 10,000 runs "
+              f"({mem[1]['peak_rss_mib'] / mem[0]['peak_rss_mib']:.2f}x)")  # fmt: skip
 
     out = [json.loads(subprocess.check_output([sys.executable, "-c", CHILD], text=True))
            for _ in range(2)]  # fmt: skip
     figures["fresh_process"] = out
     parts = [
         f"import {o['import_s']:.1f} s, run {o['first_run_s']:.2f} s, "
-        f"cache hits {o['cache_hits']}, misses {o['cache_misses']}"
+        f"{o['schemes']} scheme kernels, cache hits {o['cache_hits']}, misses {o['cache_misses']}"
         for o in out
     ]
     print("fresh process, import + first paper run (4 schemes): " + "; ".join(parts))

@@ -47,7 +47,7 @@ _LAZY = {
     "Scenario": "scenario.definition", "Scheme": "scenario.definition",
     "Vessel": "scenario.definition", "paper_scenario": "scenario.definition",
     "run_scenario": "scenario.definition",
-    "BatchResult": "engine.simulation", "DivergenceCriteria": "engine.simulation",
+    "BatchResult": "engine.simulation", "DivergenceCriteria": "engine.options",
     "Run": "engine.simulation", "SimulationDiverged": "engine.simulation",
     "SimulationOptions": "engine.simulation", "simulate": "engine.simulation",
     "CYBERSHIP2_FU2021": "model.vessel", "CbarReading": "model.vessel",

@@ -15,6 +15,14 @@ velocity error it regulates (m/s, m/s, rad/s; a controller without one writes
 eta_dot - eta_d_dot). The plant then applies the actuator clip of Eq. 38.
 Compile it with ``@shoal.kernel`` (see :mod:`shoal.control.observers`) and set
 ``n_parameters`` to the length it reads.
+
+A controller that reads the other vessels (a coupled fleet) sets ``coupled = True``; its
+kernel then has the signature :data:`COUPLED_CONTROL_SIGNATURE`::
+
+    control(p, model, t, meas, ref, theta_hat, fleet, i, out)
+
+``fleet`` (n_vessels, 8) holds every vessel's measurement as communicated to it (rows
+like ``meas``) and ``i`` is the controlled vessel's index (its own row is ``fleet[i]``).
 """
 
 from __future__ import annotations
@@ -30,11 +38,21 @@ from shoal.control.saturation import SaturationKind, saturate_fast, saturate_val
 from shoal.engine.jit import kernel
 from shoal.model.vessel import cbar_mul, mbar_mul
 
-__all__ = ["Controller", "Backstepping", "CONTROL_SIGNATURE", "wrap_angle"]
+__all__ = [
+    "Controller",
+    "Backstepping",
+    "CONTROL_SIGNATURE",
+    "COUPLED_CONTROL_SIGNATURE",
+    "wrap_angle",
+]
 
 _vec = types.float64[::1]
 CONTROL_SIGNATURE = types.void(_vec, _vec, types.float64, _vec, _vec, _vec, _vec)
 """control(p, model, t, meas, ref, theta_hat, out)."""
+COUPLED_CONTROL_SIGNATURE = types.void(
+    _vec, _vec, types.float64, _vec, _vec, _vec, types.float64[:, ::1], types.int64, _vec
+)
+"""control(p, model, t, meas, ref, theta_hat, fleet, i, out) of a coupled controller."""
 
 
 class Controller(abc.ABC):
@@ -43,6 +61,8 @@ class Controller(abc.ABC):
     name: str = "controller"
     n_parameters: int | None = None
     """Length of ``parameters()`` the kernel expects (checked by the engine), or None."""
+    coupled: bool = False
+    """Whether the kernel reads the fleet (:data:`COUPLED_CONTROL_SIGNATURE`)."""
 
     @abc.abstractmethod
     def parameters(self) -> np.ndarray:

@@ -13,6 +13,14 @@ arrays 1-D contiguous float64, results written into the last argument::
     init(p, model, meas, z)                  z(0) from the first measurement
     estimate(p, model, z, meas, theta_hat)   theta_hat (3,) from the state
     derivative(p, model, t, z, meas, tau, dz)  dz/dt
+    update(p, model, t, period, z, meas, tau)  optional: z(t + period), in place
+
+An observer with an ``update`` kernel is a discrete-time one: it needs a control period
+(``SimulationOptions.control_period``); at each sample the engine computes theta_hat from
+z, the controller's command and the applied tau, then calls ``update`` once with that
+sample's measurement and tau (``period`` in s); its ``derivative`` is not used. Without
+``update`` the observer is a continuous-time one: under sampled control its ODE is
+integrated with the plant, with the measurement and force held between samples.
 
 ``p`` is the observer's parameter vector, ``model`` the nominal model vector
 (:func:`shoal.model.vessel.model_vector`), ``meas`` = [eta, eta_dot, cos psi, sin psi] (8,), ``tau``
@@ -50,6 +58,7 @@ __all__ = [
     "INIT_SIGNATURE",
     "ESTIMATE_SIGNATURE",
     "DERIVATIVE_SIGNATURE",
+    "UPDATE_SIGNATURE",
 ]
 
 _vec = types.float64[::1]
@@ -59,6 +68,8 @@ ESTIMATE_SIGNATURE = types.void(_vec, _vec, _vec, _vec, _vec)
 """estimate(p, model, z, meas, theta_hat)."""
 DERIVATIVE_SIGNATURE = types.void(_vec, _vec, types.float64, _vec, _vec, _vec, _vec)
 """derivative(p, model, t, z, meas, tau, dz)."""
+UPDATE_SIGNATURE = types.void(_vec, _vec, types.float64, types.float64, _vec, _vec, _vec)
+"""update(p, model, t, period, z, meas, tau): a discrete-time observer's step."""
 
 PRINTED_ESO_GAINS = (0.9, 3.0, 8.9)
 """lambda_1..3 as printed in Eq. 40. With beta = 0.5, delta = 0.1 the linear-zone
@@ -67,11 +78,13 @@ error polynomial s^3 + 2.846 s^2 + 9.487 s + 28.14 is not Hurwitz
 
 
 class ObserverKernels(NamedTuple):
-    """The three compiled functions of an observer (see the module docstring)."""
+    """The compiled functions of an observer (see the module docstring); ``update`` only
+    for a discrete-time observer."""
 
     init: object
     estimate: object
     derivative: object
+    update: object = None
 
 
 class Observer(abc.ABC):

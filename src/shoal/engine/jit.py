@@ -35,6 +35,7 @@ _KERNEL_MODULES = (
     "control/controllers.py",
     "engine/options.py",
     "engine/kernel.py",
+    "engine/codegen.py",
 )  # fmt: skip
 
 

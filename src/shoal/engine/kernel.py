@@ -1,7 +1,37 @@
-"""The compiled closed loop: per vessel, fixed-step RK4 over plant, observer and controller (all
-evaluated in every stage), the actuator clip, recording at an interval, the online metric
-accumulators (trapezoidal rule at every step) and the divergence check; runs in parallel over
-the batch (prange).
+"""The compiled closed loop, as a template: one fleet-level RK4 step over plant, observer and
+controller, the actuator clip, recording at an interval, the online metric accumulators
+(trapezoidal rule at every step) and the divergence check; runs in parallel over the batch
+(prange), advanced a chunk of steps per call.
+
+This file is the *source* of every scheme's kernel. :mod:`shoal.engine.codegen` copies it
+into one module per combination of observer and controller, with the block between the
+``BINDINGS`` markers replaced by that scheme's functions, so that the hot loop calls them
+directly (no first-class function values) and LLVM can inline across them. Imported as it
+is, this module is the kernel of the paper's SC-ESO scheme.
+
+Three rates
+-----------
+The plant is integrated with classical RK4 at ``dt``. Measurement, observer and controller
+run either
+
+- continuously (``control_every = 0``, the default): the whole loop is evaluated in every
+  RK4 stage, so plant, observer and controller are integrated together; or
+- sampled (``control_every = k``, the control period T_c = k dt): at t_j = j T_c the
+  measurement is taken (:func:`_sense`), the neighbours' messages arrive
+  (:func:`_communicate`), the observer's estimate and the controller's command are
+  computed and the command goes through the actuator (:func:`_actuate`); the command is
+  then held (zero-order hold) until the next sample. A continuous-time observer's state
+  keeps integrating its ODE with the held measurement and force; a discrete-time one
+  steps once per sample (its ``update`` kernel).
+
+Records are taken every ``record_every`` steps of the plant.
+
+Coupled fleets
+--------------
+One step advances the whole fleet: every stage first measures every vessel, hands the
+fleet's measurements (as communicated) to each vessel's controller (``fleet``, shape
+(n_vessels, 8), and the vessel's index), then evaluates each vessel's derivative. The
+leader's state is shared by all vessels at a stage time.
 """
 
 from __future__ import annotations
@@ -11,14 +41,10 @@ import math
 import numpy as np
 from numba import prange, types
 
-from shoal.control.controllers import CONTROL_SIGNATURE, wrap_angle
-from shoal.control.observers import (
-    DERIVATIVE_SIGNATURE,
-    ESTIMATE_SIGNATURE,
-    INIT_SIGNATURE,
-)
+from shoal.control.controllers import wrap_angle
 from shoal.engine.jit import kernel
 from shoal.engine.options import (
+    _S_CTRL,
     _S_DT,
     _S_EST,
     _S_FORM,
@@ -30,6 +56,7 @@ from shoal.engine.options import (
     _S_NSTEPS,
     _S_REC,
     _S_TRANS,
+    HELD_SIZE,  # noqa: F401 (the layout of held below)
     N_CHANNELS,
     STATUS_NONFINITE,
     STATUS_OK,
@@ -48,24 +75,48 @@ from shoal.model.vessel import (
     rigid_body_forces,
 )
 
-# ---------------------------------------------------------------------------
-# Compiled kernel
-# ---------------------------------------------------------------------------
+# BINDINGS: the scheme's functions (codegen replaces this block in each generated kernel)
+# isort: off
+from shoal.control.controllers import _backstepping as _user_control
+from shoal.control.observers import _eso_derivative as obs_derivative
+from shoal.control.observers import _eso_estimate as obs_estimate
+from shoal.control.observers import _eso_init as obs_init
+
+
+@kernel(inline="always")
+def obs_update(p, m, t, period, z, meas, tau):
+    """A continuous-time observer has no discrete update."""
+
+
+@kernel(inline="always")
+def control(p, m, t, meas, ref, theta_hat, fleet, i, out):
+    """An uncoupled controller: it does not read the fleet."""
+    _user_control(p, m, t, meas, ref, theta_hat, out)
+
+
+COUPLED = False  # vessels advance one by one (faster); True: the whole fleet per step
+SAMPLED = False  # continuous control; True: sampled-data control (a control period)
+# isort: on
+# END BINDINGS
 
 _ARR1 = types.float64[::1]
 _ARR2 = types.float64[:, ::1]
 _ARR3 = types.float64[:, :, ::1]
 _ARR4 = types.float64[:, :, :, ::1]
-_KERNEL_SIGNATURE = types.void(
-    types.FunctionType(INIT_SIGNATURE),
-    types.FunctionType(ESTIMATE_SIGNATURE),
-    types.FunctionType(DERIVATIVE_SIGNATURE),
-    types.FunctionType(CONTROL_SIGNATURE),
-    types.int64,  # n_obs
+_START_SIGNATURE = types.void(
+    _ARR3,  # model_nom (R, V, MODEL_SIZE)
+    _ARR3,  # x0 (R, V, 6)
+    _ARR2,  # obs_p (R, Po)
+    _ARR3,  # xp (R, V, 6): plant state
+    _ARR3,  # xo (R, V, n_obs): observer state
+    _ARR3,  # acc (R, V, N_METRICS)
+)
+_ADVANCE_SIGNATURE = types.void(
+    types.int64,  # n0: first step of this call
+    types.int64,  # n1: one past the last
     _ARR3,  # model_nom (R, V, MODEL_SIZE)
     _ARR3,  # model_plant
     _ARR3,  # dist (R, V, DIST_SIZE)
-    _ARR3,  # x0 (R, V, 6)
     _ARR3,  # eps (R, V, 3)
     _ARR3,  # limits (R, V, 6): tau_min, tau_max
     _ARR3,  # paths (R, S, SEG_SIZE)
@@ -74,29 +125,32 @@ _KERNEL_SIGNATURE = types.void(
     _ARR2,  # obs_p (R, Po)
     _ARR2,  # ctrl_p (R, Pc)
     _ARR1,  # settings
+    _ARR3,  # xp (R, V, 6)
+    _ARR3,  # xo (R, V, n_obs)
+    _ARR3,  # held (R, V, HELD_SIZE): sampled-data values held between samples
     _ARR4,  # records (R, n_rec, V, N_CHANNELS)
-    _ARR3,  # metrics (R, V, N_METRICS)
+    _ARR3,  # acc (R, V, N_METRICS)
     types.int64[::1],  # status (R,)
     _ARR2,  # fail (R, 9): t, vessel, eta, nu, status
 )
 
+_H_MEAS, _H_TH, _H_COUT, _H_TAU = 0, 8, 11, 17  # offsets in held (HELD_SIZE per vessel)
 
-@kernel
-def _vessel_rhs(fns, vd, scr, t, xp, xo, dxp, dxo, want_out, out):
-    """State derivative of one vessel at time t; its outputs (N_CHANNELS) if want_out."""
-    obs_init, obs_est, obs_der, control = fns
-    m, mp, dist, eps, lim, path, n_seg, speed, obs_p, ctrl_p = vd
-    lead, ref, meas, th, cout, tau, tdist = scr
-    if lead[LEADER_SIZE] != t:
-        # time-only terms, shared by consecutive RK4 stages at the same time
-        leader_state(path, n_seg, speed, t, lead)
-        lead[LEADER_SIZE] = t
-        desired_state(lead, eps, ref)
-        time_disturbance(dist, t, tdist)
+
+# ---------------------------------------------------------------------------
+# The loop's parts (the hooks later capabilities extend)
+# ---------------------------------------------------------------------------
+
+
+@kernel(inline="always")
+def _sense(xp, t, meas):
+    """The measurement of one vessel: [eta, eta_dot, cos psi, sin psi] (m, rad, m/s, rad/s).
+
+    Exact: eta_dot = R(psi) nu.
+    """
     psi = xp[2]
     u = xp[3]
     vv = xp[4]
-    r = xp[5]
     c = math.cos(psi)
     s = math.sin(psi)
     meas[0] = xp[0]
@@ -104,14 +158,55 @@ def _vessel_rhs(fns, vd, scr, t, xp, xo, dxp, dxo, want_out, out):
     meas[2] = psi
     meas[3] = c * u - s * vv
     meas[4] = s * u + c * vv
-    meas[5] = r
+    meas[5] = xp[5]
     meas[6] = c
     meas[7] = s
-    obs_est(obs_p, m, xo, meas, th)
-    control(ctrl_p, m, t, meas, ref, th, cout)
+
+
+@kernel
+def _communicate(meas_all, fleet):
+    """What each vessel receives of the others: here every measurement, at once, intact."""
+    for v in range(meas_all.shape[0]):
+        for k in range(8):
+            fleet[v, k] = meas_all[v, k]
+
+
+@kernel(inline="always")
+def _actuate(cout, lim, tau):
+    """The applied force: the commanded one clipped to [tau_min, tau_max] (Eq. 38)."""
     for j in range(3):
         tau[j] = min(max(cout[j], lim[j]), lim[3 + j])
-    # plant: M_p nu_dot = tau + tau_d - tau_g - C(nu) nu - D nu
+
+
+@kernel(inline="always")
+def _time_terms(vd, sv, t):
+    """Leader state (shared), desired state and time-only disturbance of a vessel at t, each
+    cached with the time it was computed for: consecutive RK4 stages share a time."""
+    lead, ref, tdist, t_of = sv[0], sv[1], sv[5], sv[6]
+    if lead[LEADER_SIZE] != t:
+        leader_state(vd[5], vd[6], vd[7], t, lead)
+        lead[LEADER_SIZE] = t
+    if t_of[0] != t:
+        desired_state(lead, vd[3], ref)
+        time_disturbance(vd[2], t, tdist)
+        t_of[0] = t
+
+
+@kernel(inline="always")
+def _vessel_view(rd, scr, v):
+    """Vessel v's data (vd) and scratch (sv) from its run's (rd) and the run's scratch."""
+    vd = (rd[0][v], rd[1][v], rd[2][v], rd[3][v], rd[4][v], rd[5], rd[6], rd[7], rd[8], rd[9])
+    sv = (scr[0], scr[1][v], scr[2], scr[3], scr[4], scr[5][v], scr[6][v : v + 1])
+    return vd, sv
+
+
+@kernel(inline="always")
+def _plant(mp, dist, xp, tau, tdist, c, s, dxp):
+    """Plant derivative (Eq. 1-2): M_p nu_dot = tau + tau_d - C(nu) nu - D nu, eta_dot =
+    R(psi) nu with c, s = cos psi, sin psi; returns nu_dot."""
+    u = xp[3]
+    vv = xp[4]
+    r = xp[5]
     dd0, dd1, dd2 = velocity_disturbance(dist, u, vv, r)
     cd0, cd1, cd2 = rigid_body_forces(mp, u, vv, r)
     a0, a1, a2 = m_inv_mul(
@@ -120,38 +215,125 @@ def _vessel_rhs(fns, vd, scr, t, xp, xo, dxp, dxo, want_out, out):
         tau[1] + dd1 + tdist[1] - cd1,
         tau[2] + dd2 + tdist[2] - cd2,
     )
-    dxp[0] = meas[3]
-    dxp[1] = meas[4]
+    dxp[0] = c * u - s * vv
+    dxp[1] = s * u + c * vv
     dxp[2] = r
     dxp[3] = a0
     dxp[4] = a1
     dxp[5] = a2
-    obs_der(obs_p, m, t, xo, meas, tau, dxo)
-    if want_out:
-        for j in range(3):
-            out[0 + j] = xp[j]
-            out[3 + j] = xp[3 + j]
-            out[6 + j] = ref[j]
-            out[12 + j] = cout[3 + j]
-            out[15 + j] = cout[j]
-            out[18 + j] = tau[j]
-            out[24 + j] = th[j]
-        out[9] = xp[0] - ref[0]
-        out[10] = xp[1] - ref[1]
-        out[11] = wrap_angle(psi - ref[2])
-        # theta = R tau - Mbar eta_ddot - Cbar(eta_dot) eta_dot, eta_ddot = R (S(r) nu + nu_dot)
-        b0 = -r * vv + a0
-        b1 = r * u + a1
-        e0 = c * b0 - s * b1
-        e1 = s * b0 + c * b1
-        mb0, mb1, mb2 = mbar_mul(m, c, s, e0, e1, a2)
-        cb0, cb1, cb2 = cbar_mul(m, c, s, meas[3], meas[4], r, meas[3], meas[4], r)
-        out[21] = c * tau[0] - s * tau[1] - mb0 - cb0
-        out[22] = s * tau[0] + c * tau[1] - mb1 - cb1
-        out[23] = tau[2] - mb2 - cb2
+    return a0, a1, a2
+
+
+@kernel(inline="always")
+def _outputs(m, xp, meas, ref, cout, tau, th, a0, a1, a2, out):
+    """The recorded channels of one vessel (see shoal.engine.options.CHANNELS)."""
+    u = xp[3]
+    vv = xp[4]
+    r = xp[5]
+    c = meas[6]
+    s = meas[7]
+    for j in range(3):
+        out[0 + j] = xp[j]
+        out[3 + j] = xp[3 + j]
+        out[6 + j] = ref[j]
+        out[12 + j] = cout[3 + j]
+        out[15 + j] = cout[j]
+        out[18 + j] = tau[j]
+        out[24 + j] = th[j]
+    out[9] = xp[0] - ref[0]
+    out[10] = xp[1] - ref[1]
+    out[11] = wrap_angle(xp[2] - ref[2])
+    # theta = R tau - Mbar eta_ddot - Cbar(eta_dot) eta_dot, eta_ddot = R (S(r) nu + nu_dot)
+    b0 = -r * vv + a0
+    b1 = r * u + a1
+    e0 = c * b0 - s * b1
+    e1 = s * b0 + c * b1
+    mb0, mb1, mb2 = mbar_mul(m, c, s, e0, e1, a2)
+    cb0, cb1, cb2 = cbar_mul(m, c, s, meas[3], meas[4], r, meas[3], meas[4], r)
+    out[21] = c * tau[0] - s * tau[1] - mb0 - cb0
+    out[22] = s * tau[0] + c * tau[1] - mb1 - cb1
+    out[23] = tau[2] - mb2 - cb2
+
+
+# ---------------------------------------------------------------------------
+# One vessel's derivative, and its evaluation at the first stage of a step
+# ---------------------------------------------------------------------------
 
 
 @kernel
+def _vessel_rhs(vd, sv, held, v, t, xp, xo, meas, fleet, dxp, dxo):
+    """Continuous control: derivative of vessel v at time t, the whole loop evaluated at the
+    stage's state; ``meas`` is its measurement there (``held`` is not used)."""
+    m = vd[0]
+    obs_p = vd[8]
+    ref, th, cout, tau = sv[1], sv[2], sv[3], sv[4]
+    _time_terms(vd, sv, t)
+    obs_estimate(obs_p, m, xo, meas, th)
+    control(vd[9], m, t, meas, ref, th, fleet, v, cout)
+    _actuate(cout, vd[4], tau)
+    _plant(vd[1], vd[2], xp, tau, sv[5], meas[6], meas[7], dxp)
+    obs_derivative(obs_p, m, t, xo, meas, tau, dxo)
+
+
+@kernel
+def _vessel_rhs_held(vd, sv, held, v, t, xp, xo, meas, fleet, dxp, dxo):
+    """Sampled control: derivative of vessel v's plant under the held force, and of a
+    continuous-time observer under the held measurement and force; ``meas`` is the
+    vessel's measurement at this stage."""
+    _time_terms(vd, sv, t)
+    h_meas = held[_H_MEAS : _H_MEAS + 8]
+    h_tau = held[_H_TAU : _H_TAU + 3]
+    _plant(vd[1], vd[2], xp, h_tau, sv[5], meas[6], meas[7], dxp)
+    obs_derivative(vd[8], vd[0], t, xo, h_meas, h_tau, dxo)
+
+
+@kernel
+def _sample(vd, sv, held, v, t, period, xo, meas, fleet):
+    """Sampled control of vessel v at a sample time: estimate, command, actuate, hold; a
+    discrete-time observer steps once (with the measurement and the force just applied)."""
+    m = vd[0]
+    obs_p = vd[8]
+    th, cout, tau = sv[2], sv[3], sv[4]
+    _time_terms(vd, sv, t)
+    obs_estimate(obs_p, m, xo, meas, th)
+    control(vd[9], m, t, meas, sv[1], th, fleet, v, cout)
+    _actuate(cout, vd[4], tau)
+    for k in range(8):
+        held[_H_MEAS + k] = meas[k]
+    for k in range(3):
+        held[_H_TH + k] = th[k]
+        held[_H_TAU + k] = tau[k]
+    for k in range(6):
+        held[_H_COUT + k] = cout[k]
+    obs_update(obs_p, m, t, period, xo, meas, tau)
+
+
+@kernel
+def _outputs_continuous(vd, sv, held, xp, meas, dxp, out):
+    """The recorded channels after :func:`_vessel_rhs` (its values are in the scratch)."""
+    _outputs(vd[0], xp, meas, sv[1], sv[3], sv[4], sv[2], dxp[3], dxp[4], dxp[5], out)
+
+
+@kernel
+def _outputs_held(vd, sv, held, xp, meas, dxp, out):
+    """The recorded channels after :func:`_vessel_rhs_held`: the held command and estimate."""
+    _outputs(
+        vd[0], xp, meas, sv[1], held[_H_COUT : _H_COUT + 6], held[_H_TAU : _H_TAU + 3],
+        held[_H_TH : _H_TH + 3], dxp[3], dxp[4], dxp[5], out,
+    )  # fmt: skip
+
+
+# the rate the scheme runs at: only its path is compiled
+_rhs = _vessel_rhs_held if SAMPLED else _vessel_rhs
+_record = _outputs_held if SAMPLED else _outputs_continuous
+
+
+# ---------------------------------------------------------------------------
+# Metrics and checks
+# ---------------------------------------------------------------------------
+
+
+@kernel(inline="always")
 def _accumulate(o, a, lim, t, weight, settings):
     """Add one sample (time t, quadrature weight) of a vessel's outputs to its accumulators."""
     ex = o[9]
@@ -202,7 +384,7 @@ def _accumulate(o, a, lim, t, weight, settings):
             a[27] += wa
 
 
-@kernel
+@kernel(inline="always")
 def _check(xp, xo, out, settings):
     """Status of a vessel's state after a step: 0 healthy, else non-finite or runaway."""
     for j in range(6):
@@ -223,146 +405,289 @@ def _check(xp, xo, out, settings):
     return STATUS_OK
 
 
-@kernel(_nrt=True)
-def _simulate_vessel(fns, n_obs, vd, x0, settings, rec, acc, xy, fail_row):
-    """Integrate one follower over the whole horizon; returns (status, failure step).
+@kernel
+def _min_distance(xp, acc):
+    """Fold the fleet's pairwise distances at this step into each vessel's least distance."""
+    n_v = xp.shape[0]
+    for v in range(n_v):
+        for w in range(v + 1, n_v):
+            dx = xp[w, 0] - xp[v, 0]
+            dy = xp[w, 1] - xp[v, 1]
+            d = math.sqrt(dx * dx + dy * dy)
+            if d < acc[v, 25]:
+                acc[v, 25] = d
+            if d < acc[w, 25]:
+                acc[w, 25] = d
 
-    The followers of a run interact only through the shared leader, so each is
-    integrated on its own; ``xy`` keeps its position at every step for the
-    run's inter-vessel distances.
+
+# ---------------------------------------------------------------------------
+# One run, a chunk of steps
+# ---------------------------------------------------------------------------
+
+
+@kernel
+def _samples_due(n, settings):
+    """Whether step n is a control sample (sampled control only)."""
+    every = int(settings[_S_CTRL])
+    return SAMPLED and n % every == 0
+
+
+@kernel
+def _stage(rd, scr, held, t, xs, xos, meas, fleet, dxs, dxos):
+    """The fleet's derivative at (t, xs, xos): every vessel is measured and the
+    measurements communicated before any vessel's controller runs."""
+    n_v = xs.shape[0]
+    for v in range(n_v):
+        _sense(xs[v], t, meas[v])
+    _communicate(meas, fleet)
+    for v in range(n_v):
+        vd, sv = _vessel_view(rd, scr, v)
+        _rhs(vd, sv, held[v], v, t, xs[v], xos[v], meas[v], fleet, dxs[v], dxos[v])
+
+
+@kernel(_nrt=True)
+def _fleet_work(n_v, n_obs):
+    """Scratch space of a fleet's loop."""
+    lead = np.full(LEADER_SIZE + 1, np.nan)  # last slot: time of the cached values
+    scr = (lead, np.empty((n_v, 9)), np.empty(3), np.empty(6), np.empty(3), np.empty((n_v, 3)),
+           np.full(n_v, np.nan))  # fmt: skip
+    return (scr, np.empty((n_v, 8)), np.empty((n_v, 8)), np.empty((n_v, 6)),
+            np.empty((n_v, 6)), np.empty((n_v, 6)), np.empty((n_v, 6)), np.empty((n_v, n_obs)),
+            np.empty((n_v, n_obs)), np.empty((n_v, n_obs)), np.empty((n_v, n_obs)),
+            np.empty((n_v, 6)), np.empty((n_v, n_obs)), np.empty((n_v, N_CHANNELS)))  # fmt: skip
+
+
+@kernel
+def _advance_run(n0, n1, rd, settings, xp, xo, held, rec, acc, fail_row, work):
+    """Advance one run's whole fleet from step n0 to n1 (exclusive); returns its status.
+
+    Step n evaluates the loop at t_n = n dt (checks, metrics, records) and, unless it is
+    the last one (n_steps), makes the RK4 step to t_n+1. ``work``: :func:`_fleet_work`.
     """
-    obs_init, obs_est, obs_der, control = fns
-    m = vd[0]
-    lim = vd[4]
+    scr, meas, fleet, kp1, kp2, kp3, kp4, ko1, ko2, ko3, ko4, sp, so, outs = work
+    n_v = xp.shape[0]
+    n_obs = xo.shape[1]
     dt = settings[_S_DT]
     n_steps = int(settings[_S_NSTEPS])
     rec_every = int(settings[_S_REC])
-    lead = np.full(LEADER_SIZE + 1, np.nan)  # last slot: time of the cached values
-    scr = (lead, np.empty(9), np.empty(8), np.empty(3), np.empty(6), np.empty(3), np.empty(3))
-    meas = scr[2]
-    xp = x0.copy()
-    xo = np.zeros(n_obs)
-    c = math.cos(xp[2])
-    s = math.sin(xp[2])
-    for j in range(3):
-        meas[j] = xp[j]
-    meas[3] = c * xp[3] - s * xp[4]
-    meas[4] = s * xp[3] + c * xp[4]
-    meas[5] = xp[5]
-    meas[6] = c
-    meas[7] = s
-    obs_init(vd[8], m, meas, xo)
-    kp1 = np.empty(6)
-    kp2 = np.empty(6)
-    kp3 = np.empty(6)
-    kp4 = np.empty(6)
-    ko1 = np.empty(n_obs)
-    ko2 = np.empty(n_obs)
-    ko3 = np.empty(n_obs)
-    ko4 = np.empty(n_obs)
-    sp = np.empty(6)
-    so = np.empty(n_obs)
-    out = np.empty(N_CHANNELS)
-    for k in range(acc.shape[0]):
-        acc[k] = 0.0
-    acc[29] = -1.0  # time_formed, time_left: not yet
-    acc[30] = -1.0
+    period = settings[_S_CTRL] * dt
     h2 = 0.5 * dt
     h6 = dt / 6.0
-    r_i = 0
-    for n in range(n_steps + 1):
+    for n in range(n0, n1):
         t = n * dt
-        _vessel_rhs(fns, vd, scr, t, xp, xo, kp1, ko1, True, out)
+        if _samples_due(n, settings):
+            for v in range(n_v):
+                _sense(xp[v], t, meas[v])
+            _communicate(meas, fleet)
+            for v in range(n_v):
+                vd, sv = _vessel_view(rd, scr, v)
+                _sample(vd, sv, held[v], v, t, period, xo[v], meas[v], fleet)
+        for v in range(n_v):
+            _sense(xp[v], t, meas[v])
+        _communicate(meas, fleet)
+        for v in range(n_v):  # the first stage, recording each vessel's values as they come
+            vd, sv = _vessel_view(rd, scr, v)
+            _rhs(vd, sv, held[v], v, t, xp[v], xo[v], meas[v], fleet, kp1[v], ko1[v])
+            _record(vd, sv, held[v], xp[v], meas[v], kp1[v], outs[v])
+        for v in range(n_v):
+            code = _check(xp[v], xo[v], outs[v], settings)
+            if code != STATUS_OK:
+                fail_row[0] = t
+                fail_row[1] = v
+                for j in range(6):
+                    fail_row[2 + j] = xp[v, j]
+                fail_row[8] = code
+                first_rec = (n + rec_every - 1) // rec_every if rec_every > 0 else 0
+                for k in range(first_rec, rec.shape[0]):
+                    rec[k] = np.nan
+                return code
+        weight = dt if (0 < n < n_steps) else h2
+        for v in range(n_v):
+            _accumulate(outs[v], acc[v], rd[4][v], t, weight, settings)
+        _min_distance(xp, acc)
+        if rec_every > 0 and n % rec_every == 0:
+            r_i = n // rec_every
+            for v in range(n_v):
+                for k in range(N_CHANNELS):
+                    rec[r_i, v, k] = outs[v, k]
+        if n == n_steps:
+            break
+        for v in range(n_v):
+            for j in range(6):
+                sp[v, j] = xp[v, j] + h2 * kp1[v, j]
+            for j in range(n_obs):
+                so[v, j] = xo[v, j] + h2 * ko1[v, j]
+        _stage(rd, scr, held, t + h2, sp, so, meas, fleet, kp2, ko2)
+        for v in range(n_v):
+            for j in range(6):
+                sp[v, j] = xp[v, j] + h2 * kp2[v, j]
+            for j in range(n_obs):
+                so[v, j] = xo[v, j] + h2 * ko2[v, j]
+        _stage(rd, scr, held, t + h2, sp, so, meas, fleet, kp3, ko3)
+        for v in range(n_v):
+            for j in range(6):
+                sp[v, j] = xp[v, j] + dt * kp3[v, j]
+            for j in range(n_obs):
+                so[v, j] = xo[v, j] + dt * ko3[v, j]
+        _stage(rd, scr, held, t + dt, sp, so, meas, fleet, kp4, ko4)
+        for v in range(n_v):
+            for j in range(6):
+                xp[v, j] += h6 * (kp1[v, j] + 2.0 * (kp2[v, j] + kp3[v, j]) + kp4[v, j])
+            for j in range(n_obs):
+                xo[v, j] += h6 * (ko1[v, j] + 2.0 * (ko2[v, j] + ko3[v, j]) + ko4[v, j])
+    return STATUS_OK
+
+
+@kernel
+def _advance_vessel(n0, n1, rd, v, settings, xp, xo, held, rec, acc, xy, fail_row, work):
+    """Advance vessel v of an uncoupled scheme alone from step n0 to n1 (exclusive); returns
+    (status, step of the failure). Its positions go to ``xy`` (for the fleet's distances).
+
+    The same arithmetic as :func:`_advance_run` for one vessel, in the same order, so it
+    gives the same numbers; with each vessel's state in small vectors it is faster. No
+    allocation here (``work``: scratch from :func:`_vessel_work`), so no reference counts
+    in the loop.
+    """
+    scr, meas, fleet, kp1, kp2, kp3, kp4, ko1, ko2, ko3, ko4, sp, so, out = work
+    n_obs = xo.shape[0]
+    dt = settings[_S_DT]
+    n_steps = int(settings[_S_NSTEPS])
+    rec_every = int(settings[_S_REC])
+    period = settings[_S_CTRL] * dt
+    vd, sv = _vessel_view(rd, scr, v)
+    lim = vd[4]
+    h2 = 0.5 * dt
+    h6 = dt / 6.0
+    for n in range(n0, n1):
+        t = n * dt
+        _sense(xp, t, meas)
+        if _samples_due(n, settings):
+            _sample(vd, sv, held, v, t, period, xo, meas, fleet)
+        _rhs(vd, sv, held, v, t, xp, xo, meas, fleet, kp1, ko1)
+        _record(vd, sv, held, xp, meas, kp1, out)
         code = _check(xp, xo, out, settings)
         if code != STATUS_OK:
             fail_row[0] = t
+            fail_row[1] = v
             for j in range(6):
                 fail_row[2 + j] = xp[j]
             fail_row[8] = code
             return code, n
-        xy[n, 0] = xp[0]
-        xy[n, 1] = xp[1]
+        xy[n - n0, 0] = xp[0]
+        xy[n - n0, 1] = xp[1]
         weight = dt if (0 < n < n_steps) else h2
         _accumulate(out, acc, lim, t, weight, settings)
         if rec_every > 0 and n % rec_every == 0:
+            r_i = n // rec_every
             for k in range(N_CHANNELS):
                 rec[r_i, k] = out[k]
-            r_i += 1
         if n == n_steps:
             break
         for j in range(6):
             sp[j] = xp[j] + h2 * kp1[j]
         for j in range(n_obs):
             so[j] = xo[j] + h2 * ko1[j]
-        _vessel_rhs(fns, vd, scr, t + h2, sp, so, kp2, ko2, False, out)
+        _sense(sp, t + h2, meas)
+        _rhs(vd, sv, held, v, t + h2, sp, so, meas, fleet, kp2, ko2)
         for j in range(6):
             sp[j] = xp[j] + h2 * kp2[j]
         for j in range(n_obs):
             so[j] = xo[j] + h2 * ko2[j]
-        _vessel_rhs(fns, vd, scr, t + h2, sp, so, kp3, ko3, False, out)
+        _sense(sp, t + h2, meas)
+        _rhs(vd, sv, held, v, t + h2, sp, so, meas, fleet, kp3, ko3)
         for j in range(6):
             sp[j] = xp[j] + dt * kp3[j]
         for j in range(n_obs):
             so[j] = xo[j] + dt * ko3[j]
-        _vessel_rhs(fns, vd, scr, t + dt, sp, so, kp4, ko4, False, out)
+        _sense(sp, t + dt, meas)
+        _rhs(vd, sv, held, v, t + dt, sp, so, meas, fleet, kp4, ko4)
         for j in range(6):
             xp[j] += h6 * (kp1[j] + 2.0 * (kp2[j] + kp3[j]) + kp4[j])
         for j in range(n_obs):
             xo[j] += h6 * (ko1[j] + 2.0 * (ko2[j] + ko3[j]) + ko4[j])
-    return STATUS_OK, n_steps + 1
+    return STATUS_OK, n1
 
 
 @kernel(_nrt=True)
-def _simulate_run(fns, n_obs, run, x0, settings, records, metrics, fail_row):
-    """Integrate every follower of one run; returns the run's status."""
-    m_nom, m_pl, dist, eps, lim, path, n_seg, speed, obs_p, ctrl_p = run
-    n_v = x0.shape[0]
-    n_steps = int(settings[_S_NSTEPS])
+def _vessel_work(n_v, n_obs):
+    """Scratch space of one vessel's loop."""
+    lead = np.full(LEADER_SIZE + 1, np.nan)  # last slot: time of the cached values
+    # lead, ref (per vessel), theta_hat, controller output, tau, tau_d(t) (per vessel), and
+    # the time each vessel's cached terms are for
+    scr = (lead, np.empty((n_v, 9)), np.empty(3), np.empty(6), np.empty(3), np.empty((n_v, 3)),
+           np.full(n_v, np.nan))  # fmt: skip
+    return (scr, np.empty(8), np.empty((1, 8)), np.empty(6), np.empty(6), np.empty(6),
+            np.empty(6), np.empty(n_obs), np.empty(n_obs), np.empty(n_obs), np.empty(n_obs),
+            np.empty(6), np.empty(n_obs), np.empty(N_CHANNELS))  # fmt: skip
+
+
+@kernel(_nrt=True)
+def _advance_uncoupled(n0, n1, rd, settings, xp, xo, held, rec, acc, fail_row):
+    """Advance every vessel of an uncoupled run alone, then fold in the fleet's distances;
+    returns the run's status (the earliest failure, the lowest vessel at a tie)."""
+    n_v = xp.shape[0]
     rec_every = int(settings[_S_REC])
-    xy = np.empty((n_v, n_steps + 1, 2))
+    xy = np.empty((n_v, n1 - n0, 2))
     status = STATUS_OK
-    first_bad = n_steps + 1
+    first_bad = n1
     tmp_fail = np.empty(9)
+    work = _vessel_work(n_v, xo.shape[1])
     for v in range(n_v):
-        vd = (m_nom[v], m_pl[v], dist[v], eps[v], lim[v], path, n_seg, speed, obs_p, ctrl_p)
-        code, n_bad = _simulate_vessel(
-            fns, n_obs, vd, x0[v], settings, records[:, v, :], metrics[v], xy[v], tmp_fail
-        )
+        code, n_bad = _advance_vessel(n0, n1, rd, v, settings, xp[v], xo[v], held[v],
+                                      rec[:, v, :], acc[v], xy[v], tmp_fail, work)  # fmt: skip
         if code != STATUS_OK and n_bad < first_bad:
             status = code
             first_bad = n_bad
             for k in range(9):
                 fail_row[k] = tmp_fail[k]
-            fail_row[1] = v
     if status != STATUS_OK:
         first_rec = (first_bad + rec_every - 1) // rec_every if rec_every > 0 else 0
-        for k in range(first_rec, records.shape[0]):
-            records[k] = np.nan
+        for k in range(first_rec, rec.shape[0]):
+            rec[k] = np.nan
         return status
-    for v in range(n_v):
-        metrics[v, 25] = np.inf
-    for n in range(n_steps + 1):
-        for v in range(n_v):
-            for w in range(v + 1, n_v):
-                dx = xy[w, n, 0] - xy[v, n, 0]
-                dy = xy[w, n, 1] - xy[v, n, 1]
-                d = math.sqrt(dx * dx + dy * dy)
-                if d < metrics[v, 25]:
-                    metrics[v, 25] = d
-                if d < metrics[w, 25]:
-                    metrics[w, 25] = d
+    for k in range(n1 - n0):
+        _min_distance(xy[:, k, :], acc)
     return status
 
 
-@kernel(_KERNEL_SIGNATURE, parallel=True, _nrt=True)
-def _simulate_batch(
-    obs_init, obs_est, obs_der, control, n_obs, model_nom, model_plant, dist, x0, eps,
-    limits, paths, n_seg, speed, obs_p, ctrl_p, settings, records, metrics, status, fail,
-):  # fmt: skip
-    fns = (obs_init, obs_est, obs_der, control)
+@kernel(_nrt=True)
+def _advance_coupled(n0, n1, rd, settings, xp, xo, held, rec, acc, fail_row):
+    """Advance a run's whole fleet step by step (a coupled scheme); returns its status."""
+    work = _fleet_work(xp.shape[0], xo.shape[1])
+    return _advance_run(n0, n1, rd, settings, xp, xo, held, rec, acc, fail_row, work)
+
+
+# only the path the scheme takes is compiled
+_advance = _advance_coupled if COUPLED else _advance_uncoupled
+
+
+@kernel(_START_SIGNATURE, parallel=True, _nrt=True)
+def start_batch(model_nom, x0, obs_p, xp, xo, acc):
+    """Initial states of every run: the plant's x0, the observer's init, empty accumulators."""
     for i in prange(x0.shape[0]):
-        run = (
-            model_nom[i], model_plant[i], dist[i], eps[i], limits[i], paths[i], n_seg[i],
-            speed[i], obs_p[i], ctrl_p[i],
-        )  # fmt: skip
-        status[i] = _simulate_run(fns, n_obs, run, x0[i], settings, records[i], metrics[i], fail[i])
+        meas = np.empty(8)
+        for v in range(x0.shape[1]):
+            for j in range(6):
+                xp[i, v, j] = x0[i, v, j]
+            _sense(xp[i, v], 0.0, meas)
+            obs_init(obs_p[i], model_nom[i, v], meas, xo[i, v])
+            for k in range(acc.shape[2]):
+                acc[i, v, k] = 0.0
+            acc[i, v, 25] = np.inf  # min_distance: none yet
+            acc[i, v, 29] = -1.0  # time_formed, time_left: not yet
+            acc[i, v, 30] = -1.0
+
+
+@kernel(_ADVANCE_SIGNATURE, parallel=True, _nrt=True)
+def advance_batch(
+    n0, n1, model_nom, model_plant, dist, eps, limits, paths, n_seg, speed, obs_p, ctrl_p,
+    settings, xp, xo, held, records, acc, status, fail,
+):  # fmt: skip
+    """Advance every run still healthy from step n0 to n1 (exclusive)."""
+    for i in prange(xp.shape[0]):
+        if status[i] != STATUS_OK:
+            continue
+        rd = (model_nom[i], model_plant[i], dist[i], eps[i], limits[i], paths[i], n_seg[i],
+              speed[i], obs_p[i], ctrl_p[i])  # fmt: skip
+        status[i] = _advance(n0, n1, rd, settings, xp[i], xo[i], held[i], records[i], acc[i],
+                             fail[i])  # fmt: skip

@@ -53,6 +53,9 @@ CHANNELS: dict[str, tuple[int, str, str]] = {
 }
 """Recorded channels: name -> (offset, meaning, units); each has 3 components."""
 N_CHANNELS = 27
+HELD_SIZE = 20
+"""Values a vessel holds between control samples: meas (8), theta_hat (3), the
+controller's output (6) and the applied tau (3)."""
 
 METRIC_FIELDS: tuple[str, ...] = (
     "iae_x", "iae_y", "iae_psi", "iae_ve",
@@ -74,7 +77,8 @@ _MI = {name: i for i, name in enumerate(METRIC_FIELDS)}
 _S_DT, _S_NSTEPS, _S_REC, _S_FORM, _S_TRANS, _S_EST = range(6)
 _S_MAXSPEED, _S_MAXYAW, _S_MAXPOS, _S_MAXOBS = range(6, 10)
 _S_LOST = 10
-_N_SETTINGS = 11
+_S_CTRL = 11  # control period in steps (0: continuous control)
+_N_SETTINGS = 12
 
 MAX_STEPS = 100_000_000
 """Most RK4 steps a run may take (t_end / dt): about a minute of engine time per vessel."""
@@ -194,6 +198,10 @@ class SimulationOptions:
         threads: worker threads (None: all cores).
         lost_threshold: position-error norm (m) beyond which a vessel that had formed
             counts as having lost the formation (:func:`shoal.report.metrics.metrics_table`).
+        control_period: T_c (s), a whole multiple of dt: measurement, observer and
+            controller run every T_c and the command is held in between (zero-order
+            hold). None (the default): continuous control, the whole loop evaluated in
+            every RK4 stage.
     """
 
     dt: float = 0.01
@@ -205,6 +213,7 @@ class SimulationOptions:
     divergence: DivergenceCriteria = field(default_factory=DivergenceCriteria)
     threads: int | None = None
     lost_threshold: float = 5.0
+    control_period: float | None = None
 
     def __post_init__(self) -> None:
         if not (self.lost_threshold > 0):
@@ -229,6 +238,21 @@ class SimulationOptions:
                 f"{self.dt:g} s); expected at most {MAX_STEPS:,}: "
                 f"{run_cost(n, self.record_every)}; a larger dt or a shorter t_end"
             )
+        if self.control_period is not None:
+            tc = self.control_period
+            if not (isinstance(tc, int | float) and math.isfinite(tc) and tc > 0):
+                raise ValueError(
+                    f"control_period must be a positive time in seconds (or None for "
+                    f"continuous control), got {tc!r}"
+                )
+            if _record_ratio_problem(tc, self.dt):
+                raise ValueError(
+                    f"control_period ({tc} s) must be a whole multiple of dt ({self.dt} s)"
+                )
+            if step_count(tc, self.dt) > n:
+                raise ValueError(
+                    f"control_period ({tc} s) must not exceed t_end ({self.t_end:g} s)"
+                )
         if self.threads is not None and self.threads < 1:
             raise ValueError(f"threads must be >= 1, got {self.threads}")
 
@@ -241,6 +265,11 @@ class SimulationOptions:
         return step_count(self.record_interval, self.dt) if self.record_interval > 0 else 0
 
     @property
+    def control_every(self) -> int:
+        """Steps per control period (0: continuous control)."""
+        return step_count(self.control_period, self.dt) if self.control_period else 0
+
+    @property
     def n_records(self) -> int:
         return self.n_steps // self.record_every + 1 if self.record_every else 0
 
@@ -251,6 +280,7 @@ class SimulationOptions:
                 self.dt, self.n_steps, self.record_every, self.formation_threshold,
                 self.transient, self.estimation_threshold, d.max_speed, d.max_yaw_rate,
                 d.max_position_error, d.max_observer_state, self.lost_threshold,
+                self.control_every,
             ]
         )  # fmt: skip
 

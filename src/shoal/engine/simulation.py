@@ -22,22 +22,30 @@ state beyond :class:`DivergenceCriteria`) and reports time, vessel and state.
 from __future__ import annotations
 
 import time as _time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numba
 import numpy as np
 
-from shoal.control.controllers import CONTROL_SIGNATURE, Controller
+from shoal.control.controllers import (
+    CONTROL_SIGNATURE,
+    COUPLED_CONTROL_SIGNATURE,
+    Controller,
+)
 from shoal.control.observers import (
     DERIVATIVE_SIGNATURE,
     ESTIMATE_SIGNATURE,
     INIT_SIGNATURE,
+    UPDATE_SIGNATURE,
     Observer,
+    ObserverKernels,
 )
-from shoal.engine.kernel import _simulate_batch
+from shoal.engine.codegen import scheme_kernel
 from shoal.engine.options import (
+    _STEP_SECONDS,
     CHANNELS,
+    HELD_SIZE,
     N_CHANNELS,
     N_METRICS,
     STATUS_NONFINITE,
@@ -121,7 +129,8 @@ class BatchResult:
         return self.records[..., off : off + 3]
 
 
-def _kernel_args(observer: Observer, controller: Controller):
+def _scheme(observer: Observer, controller: Controller, sampled: bool = False):
+    """The compiled kernel module of a scheme, after checking its parts."""
     for part, n in ((observer, observer.n_parameters), (controller, controller.n_parameters)):
         got = len(part.parameters())
         if n is not None and got != n:
@@ -129,25 +138,59 @@ def _kernel_args(observer: Observer, controller: Controller):
                 f"{type(part).__name__}.parameters() has {got} values, its kernels read {n}"
             )
     ok = observer.kernels()
-    fns = (ok.init, ok.estimate, ok.derivative, controller.kernel())
-    sigs = (INIT_SIGNATURE, ESTIMATE_SIGNATURE, DERIVATIVE_SIGNATURE, CONTROL_SIGNATURE)
+    update = ok.update if isinstance(ok, ObserverKernels) else None
+    coupled = bool(getattr(controller, "coupled", False))
+    fns = (ok[0], ok[1], ok[2], update, controller.kernel())
+    sigs = (INIT_SIGNATURE, ESTIMATE_SIGNATURE, DERIVATIVE_SIGNATURE, UPDATE_SIGNATURE,
+            COUPLED_CONTROL_SIGNATURE if coupled else CONTROL_SIGNATURE)  # fmt: skip
     for fn, sig in zip(fns, sigs, strict=True):
+        if fn is None:
+            continue
         if not isinstance(fn, numba.core.registry.CPUDispatcher):
             raise TypeError(
                 f"{type(observer).__name__}/{type(controller).__name__}: kernel {fn!r} must be "
                 "a numba.njit function"
             )
         fn.compile(sig.args)
-    return fns
+    discrete = update is not None
+    return scheme_kernel(fns, discrete=discrete, coupled=coupled, sampled=sampled), discrete
 
 
-def simulate(runs: Run | Sequence[Run], options: SimulationOptions | None = None) -> BatchResult:
+def _scheme_key(run: Run) -> tuple:
+    ok = run.observer.kernels()
+    return (tuple(id(f) for f in ok), id(run.controller.kernel()),
+            bool(getattr(run.controller, "coupled", False)), run.observer.n_states,
+            run.n_vessels, len(run.observer.parameters()),
+            len(run.controller.parameters()))  # fmt: skip
+
+
+_CHUNK_SECONDS = 0.1
+"""Engine time (estimated) of one kernel call: between calls the engine reports progress
+and Python handles signals (Ctrl-C), so this bounds how long both wait."""
+
+
+def _chunk_steps(n_runs: int, n_vessels: int, threads: int) -> int:
+    per_step = _STEP_SECONDS * n_vessels * -(-n_runs // threads)
+    return max(1, int(_CHUNK_SECONDS / per_step))
+
+
+def simulate(
+    runs: Run | Sequence[Run],
+    options: SimulationOptions | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> BatchResult:
     """Simulate runs in one call, in parallel over all cores.
 
-    Runs are grouped by (observer, controller) kernels and vessel count; each
-    group is one call of the compiled kernel. The result is deterministic:
-    runs do not share state, so a batch gives exactly the numbers of the same
-    runs made one by one.
+    Runs are grouped by scheme (observer and controller kernels) and vessel count; each
+    group runs in one compiled kernel, a chunk of steps per call. The result is
+    deterministic: runs do not share state, so a batch gives exactly the numbers of the
+    same runs made one by one, on any number of threads.
+
+    Args:
+        runs: the runs.
+        options: integration, recording and control-rate settings.
+        progress: called as ``progress(done, total)`` after each chunk of steps, in
+            run-steps (a run of n steps counts n + 1: the evaluation at t = 0 too).
     """
     if isinstance(runs, Run):
         runs = [runs]
@@ -162,36 +205,62 @@ def simulate(runs: Run | Sequence[Run], options: SimulationOptions | None = None
     status = np.zeros(len(runs), dtype=np.int64)
     failure = np.full((len(runs), 9), np.nan)
     settings = options.settings_vector()
+    n_eval = options.n_steps + 1
 
     groups: dict[tuple, list[int]] = {}
     for i, r in enumerate(runs):
-        ok = r.observer.kernels()
-        key = (id(ok.init), id(ok.estimate), id(ok.derivative), id(r.controller.kernel()),
-               r.observer.n_states, r.n_vessels, len(r.observer.parameters()),
-               len(r.controller.parameters()))  # fmt: skip
-        groups.setdefault(key, []).append(i)
+        groups.setdefault(_scheme_key(r), []).append(i)
 
     old_threads = numba.get_num_threads()
     threads = min(options.threads or numba.config.NUMBA_NUM_THREADS, numba.config.NUMBA_NUM_THREADS)
+    total = len(runs) * n_eval
+    done = 0
     wall = 0.0
     try:
         for idx in groups.values():
             grp = [runs[i] for i in idx]
             first = grp[0]
-            # no more threads than runs: an idle pool costs a single run ~50% here
-            numba.set_num_threads(max(1, min(threads, len(grp))))
-            fns = _kernel_args(first.observer, first.controller)
+            n_v = first.n_vessels
+            n_thr = max(1, min(threads, len(grp)))
+            module, discrete = _scheme(first.observer, first.controller, options.control_every > 0)
+            if discrete and not options.control_every:
+                raise ValueError(
+                    f"{type(first.observer).__name__} is a discrete-time observer (it has an "
+                    "update kernel): set the simulation's control_period"
+                )
             packed = _pack(grp)
-            g_rec = np.empty((len(grp), n_rec, first.n_vessels, N_CHANNELS))
-            g_acc = np.empty((len(grp), first.n_vessels, N_METRICS))
-            g_status = np.zeros(len(grp), dtype=np.int64)
-            g_fail = np.full((len(grp), 9), np.nan)
+            model_nom, x0, obs_p = packed[0], packed[3], packed[9]
+            whole = len(idx) == len(runs) and n_v == v_max
+            g_rec = records if whole else np.empty((len(grp), n_rec, n_v, N_CHANNELS))
+            g_acc = acc if whole else np.empty((len(grp), n_v, N_METRICS))
+            g_status = status if whole else np.zeros(len(grp), dtype=np.int64)
+            g_fail = failure if whole else np.full((len(grp), 9), np.nan)
+            xp = np.empty((len(grp), n_v, 6))
+            xo = np.empty((len(grp), n_v, first.observer.n_states))
+            held = np.zeros((len(grp), n_v, HELD_SIZE))
+            step = _chunk_steps(len(grp), n_v, n_thr)
+            # no more threads than runs: an idle pool costs a single run ~50% here
+            numba.set_num_threads(n_thr)
             t0 = _time.perf_counter()
             try:
+                module.start_batch(model_nom, x0, obs_p, xp, xo, g_acc)
                 # runs differ in cost (saturation, divergence): hand them out one at a time
                 with numba.parallel_chunksize(1):
-                    _simulate_batch(*fns, first.observer.n_states, *packed, settings, g_rec,
-                                    g_acc, g_status, g_fail)  # fmt: skip
+                    n1 = 0
+                    while n1 < n_eval:
+                        n0, n1 = n1, min(n1 + step, n_eval)
+                        module.advance_batch(
+                            n0, n1, model_nom, *packed[1:3], *packed[4:], settings, xp, xo,
+                            held, g_rec, g_acc, g_status, g_fail,
+                        )  # fmt: skip
+                        done += len(grp) * (n1 - n0)
+                        if n1 < n_eval and not (g_status[: len(grp)] == STATUS_OK).any():
+                            done += len(grp) * (n_eval - n1)  # every run has stopped
+                            n1 = n_eval
+                        if progress is not None:
+                            wall += _time.perf_counter() - t0
+                            progress(done, total)
+                            t0 = _time.perf_counter()
             except SystemError as exc:  # an exception raised inside a compiled plugin
                 raise RuntimeError(
                     f"the kernels of {type(first.observer).__name__}/"
@@ -200,11 +269,12 @@ def simulate(runs: Run | Sequence[Run], options: SimulationOptions | None = None
                     "error model turns a division by zero into inf/nan (reported as divergence)"
                 ) from exc
             wall += _time.perf_counter() - t0
-            for k, i in enumerate(idx):
-                records[i, :, : first.n_vessels] = g_rec[k]
-                acc[i, : first.n_vessels] = g_acc[k]
-                status[i] = g_status[k]
-                failure[i] = g_fail[k]
+            if not whole:
+                for k, i in enumerate(idx):
+                    records[i, :, :n_v] = g_rec[k]
+                    acc[i, :n_v] = g_acc[k]
+                    status[i] = g_status[k]
+                    failure[i] = g_fail[k]
     finally:
         numba.set_num_threads(old_threads)
     acc[status != STATUS_OK] = np.nan

@@ -27,6 +27,7 @@ default filled in)::
     [simulation]                       # dt, t_end (default: the path's duration),
     dt = 0.01                          # record_interval, formation_threshold, transient,
     t_end = "100 pi"                   # estimation_threshold, lost_threshold (m, 5),
+                                       # control_period (s; omitted: continuous control),
                                        # [simulation.divergence]
 
     [path]                             # the virtual leader
@@ -384,6 +385,19 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
             )
         else:
             every = step_count(sim.record_interval, sim.dt)
+    if sim.control_period is not None:
+        if _record_ratio_problem(sim.control_period, sim.dt):
+            problems.add(
+                "simulation.control_period",
+                f"must be a whole multiple of simulation.dt ({sim.dt:g} s); got "
+                f"{sim.control_period:g} s",
+            )
+        elif step_count(sim.control_period, sim.dt) > n_steps:
+            problems.add(
+                "simulation.control_period",
+                f"must not exceed t_end ({t_end:g} s, from {t_field}); got "
+                f"{sim.control_period:g} s",
+            )
     if n_steps < 1:
         problems.add(
             "simulation.dt",
@@ -655,6 +669,7 @@ def _build(
         estimation_threshold=sim.estimation_threshold,
         divergence=DivergenceCriteria(**sim.divergence.model_dump()),
         lost_threshold=sim.lost_threshold,
+        control_period=sim.control_period,
     )
     baseline = BaselineReading(spec.baseline)
     eso, gains_label = _eso(spec.eso)

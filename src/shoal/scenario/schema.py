@@ -227,6 +227,9 @@ class SimulationSpec(_Model):
     # m: a vessel that formed and then went this far from its place has lost the
     # formation (shoal.report.metrics: 5 m, the paper's spacing, is a neighbour's place)
     lost_threshold: Positive = 5.0
+    # s: sampled-data control (measurement, observer, controller every T_c, the command held
+    # in between); omitted: continuous control
+    control_period: Positive | None = None
     divergence: DivergenceSpec = DivergenceSpec()
 
 
