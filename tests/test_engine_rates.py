@@ -374,3 +374,22 @@ def test_a_closure_gets_a_kernel_compiled_in_memory():
     obs = NoObserver().kernels()
     _, cacheable = codegen.scheme_key((*obs, None, fn), False, False)
     assert not cacheable
+
+
+def test_scheme_key_follows_an_imported_constant(tmp_path, monkeypatch):
+    """A constant the plug-in imports from another file is part of the key."""
+    from shoal.control.plugins import build
+
+    (tmp_path / "gains_mod.py").write_text("GAIN = 1.0\n")
+    (tmp_path / "uses.py").write_text(
+        _PLUGIN.replace("import shoal\n", "import shoal\nfrom gains_mod import GAIN\n").replace(
+            "out[j] = 0.0", "out[j] = GAIN"
+        )
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    obs = NoObserver().kernels()
+    ctrl = build(f"{tmp_path / 'uses.py'}:Idle", "controller")
+    key1, _ = codegen.scheme_key((*obs, None, ctrl.kernel()), False, False)
+    ctrl.kernel().py_func.__globals__["GAIN"] = 2.0  # as if gains_mod.py had been edited
+    key2, _ = codegen.scheme_key((*obs, None, ctrl.kernel()), False, False)
+    assert key1 != key2

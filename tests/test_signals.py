@@ -143,8 +143,9 @@ def test_signal_during_imports(work, sig):
 
 
 def test_signal_while_simulating_is_prompt(work):
-    # 20 s of simulated time at dt 0.01 s per scheme; the signal comes as soon as
-    # the engine starts, and is handled when the current chunk of runs returns.
+    # 30000 s of simulated time at dt 0.01 s per scheme (minutes of engine time); the
+    # signal comes as soon as the engine starts, and is handled when the current chunk of
+    # steps returns (about 0.1 s of engine time).
     proc = start(
         work,
         [
@@ -152,7 +153,7 @@ def test_signal_while_simulating_is_prompt(work):
             "--output",
             "res",
             "--t-end",
-            "400",
+            "30000",
             "--record-interval",
             "0",
             "--no-all-readings",
@@ -166,7 +167,7 @@ def test_signal_while_simulating_is_prompt(work):
     sent = time.monotonic()
     proc.send_signal(signal.SIGTERM)
     out, _ = assert_clean_exit(proc, signal.SIGTERM)
-    assert time.monotonic() - sent < 30
+    assert time.monotonic() - sent < 5
     assert "results written" not in out
     assert not (work / "res").exists()
     assert_no_litter(work)

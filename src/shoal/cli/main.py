@@ -169,42 +169,36 @@ def _say_which_scenario(arg: str, path) -> None:
         )
 
 
-def _cache_warm() -> bool:
-    from shoal.engine.jit import cache_dir
-
-    try:
-        return any(cache_dir().glob("*/simulation.*.nbi"))
-    except OSError:  # pragma: no cover
-        return False
-
-
 def _simulate(runs, options, what: str):
-    """simulate() in chunks, with a Rich progress bar once the batch takes over a second."""
+    """simulate(), with a Rich progress bar (per chunk of steps) once it takes over a second."""
     from rich.progress import (
         BarColumn,
-        MofNCompleteColumn,
         Progress,
+        TaskProgressColumn,
         TextColumn,
         TimeElapsedColumn,
         TimeRemainingColumn,
     )
 
-    from shoal.engine.progress import simulate_chunked
+    from shoal.engine.simulation import kernels_to_compile, simulate
 
-    if not _cache_warm():
-        console.print("compiling the engine (first run after an install or an edit, ~20 s) ...")
+    n_compile = kernels_to_compile(runs, options)
+    if n_compile:
+        console.print(
+            f"compiling {n_compile} scheme kernel{'s' * (n_compile > 1)} (the first run of a "
+            "scheme after an install or an edit, about 15 s each; cached on disk) ..."
+        )
     start = time.perf_counter()
     state = {"progress": None, "task": None}
 
-    def on_chunk(done: int, total: int) -> None:
+    def on_progress(done: int, total: int) -> None:
         elapsed = time.perf_counter() - start
         prog = state["progress"]
         if prog is None and done < total and (elapsed > 1.0 or elapsed / done * total > 1.0):
             prog = Progress(
                 TextColumn("{task.description}"),
                 BarColumn(),
-                MofNCompleteColumn(),
-                TextColumn("runs"),
+                TaskProgressColumn(),
                 TimeElapsedColumn(),
                 TimeRemainingColumn(),
                 console=console,
@@ -216,7 +210,7 @@ def _simulate(runs, options, what: str):
             prog.update(state["task"], completed=done)
 
     try:
-        return simulate_chunked(runs, options, on_chunk)
+        return simulate(runs, options, progress=on_progress)
     finally:
         if state["progress"] is not None:
             state["progress"].stop()

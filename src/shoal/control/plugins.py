@@ -299,15 +299,31 @@ def _numba_message(exc: BaseException, path: str, fn=None) -> str:
     return f"{first}{where}"
 
 
-def _kernel_names(kind: str):
-    from shoal.control.controllers import CONTROL_SIGNATURE
-    from shoal.control.observers import DERIVATIVE_SIGNATURE, ESTIMATE_SIGNATURE, INIT_SIGNATURE
+def _kernel_names(kind: str, discrete: bool = False, coupled: bool = False):
+    from shoal.control.controllers import CONTROL_SIGNATURE, COUPLED_CONTROL_SIGNATURE
+    from shoal.control.observers import (
+        DERIVATIVE_SIGNATURE,
+        ESTIMATE_SIGNATURE,
+        INIT_SIGNATURE,
+        UPDATE_SIGNATURE,
+    )
 
     if kind == "observer":
-        return (
+        names = (
             ("init", "init(p, model, meas, z)", INIT_SIGNATURE),
             ("estimate", "estimate(p, model, z, meas, theta_hat)", ESTIMATE_SIGNATURE),
             ("derivative", "derivative(p, model, t, z, meas, tau, dz)", DERIVATIVE_SIGNATURE),
+        )
+        if discrete:
+            names += (("update", "update(p, model, t, period, z, meas, tau)", UPDATE_SIGNATURE),)
+        return names
+    if coupled:
+        return (
+            (
+                "control",
+                "control(p, model, t, meas, ref, theta_hat, fleet, i, out) (coupled = True)",
+                COUPLED_CONTROL_SIGNATURE,
+            ),
         )
     return (("control", "control(p, model, t, meas, ref, theta_hat, out)", CONTROL_SIGNATURE),)
 
@@ -324,11 +340,15 @@ def _compiled(instance, kind: str, label: str, path: str) -> list:
     except Exception as exc:
         method = "kernels()" if kind == "observer" else "kernel()"
         raise PluginError(f"{label}: {method} failed: {_exception_line(exc)}") from None
-    specs = _kernel_names(kind)
+    if kind == "observer" and len(fns) == 4 and fns[3] is None:
+        fns = fns[:3]  # a continuous-time observer: no update kernel
+    discrete = kind == "observer" and len(fns) == 4
+    specs = _kernel_names(kind, discrete, bool(getattr(instance, "coupled", False)))
     if len(fns) != len(specs):
         raise PluginError(
             f"{label}: kernels() returned {len(fns)} functions; expected shoal.ObserverKernels"
-            "(init, estimate, derivative)"
+            "(init, estimate, derivative) or, for a discrete-time observer, (init, estimate, "
+            "derivative, update)"
         )
     out = []
     for fn, (name, wanted, sig) in zip(fns, specs, strict=True):
@@ -358,7 +378,7 @@ def _compiled(instance, kind: str, label: str, path: str) -> list:
     return out
 
 
-def _run(fns, kind: str, p, model, n_states: int) -> list:
+def _run(fns, kind: str, p, model, n_states: int, coupled: bool = False) -> list:
     meas = np.array([1.0, 2.0, 0.1, 0.3, -0.1, 0.02, np.cos(0.1), np.sin(0.1)])
     tau = np.array([1.0, -0.5, 0.2])
     if kind == "observer":
@@ -368,10 +388,19 @@ def _run(fns, kind: str, p, model, n_states: int) -> list:
         fns[0](p, model, meas, z)
         fns[1](p, model, z, meas, theta_hat)
         fns[2](p, model, 0.5, z, meas, tau, dz)
+        if len(fns) == 4:
+            z_next = z.copy()
+            fns[3](p, model, 0.5, 0.05, z_next, meas, tau)
+            return [z, theta_hat, dz, z_next]
         return [z, theta_hat, dz]
     ref = np.array([1.2, 2.1, 0.05, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0])
     out = np.zeros(6)
-    fns[0](p, model, 0.5, meas, ref, np.array([0.1, 0.1, 0.01]), out)
+    theta_hat = np.array([0.1, 0.1, 0.01])
+    if coupled:
+        fleet = np.stack([meas, meas + 0.5])
+        fns[0](p, model, 0.5, meas, ref, theta_hat, fleet, 0, out)
+    else:
+        fns[0](p, model, 0.5, meas, ref, theta_hat, out)
     return [out]
 
 
@@ -404,14 +433,15 @@ def probe(instance, kind: str, model: np.ndarray) -> None:
             f"{label}: parameters() has {len(p)} values but n_parameters = {declared}"
         )
     fns = _compiled(instance, kind, label, path)
+    coupled = kind == "controller" and bool(getattr(instance, "coupled", False))
     model = np.ascontiguousarray(model, dtype=np.float64)
     try:
         if declared is None:
-            _run(fns, kind, p, model, n_states)
+            _run(fns, kind, p, model, n_states, coupled)
             return
         # one finite padding and one NaN padding: only a read past the end tells them apart
-        plain = _run(fns, kind, np.concatenate([p, np.ones(_PAD)]), model, n_states)
-        nan = _run(fns, kind, np.concatenate([p, np.full(_PAD, np.nan)]), model, n_states)
+        plain = _run(fns, kind, np.concatenate([p, np.ones(_PAD)]), model, n_states, coupled)
+        nan = _run(fns, kind, np.concatenate([p, np.full(_PAD, np.nan)]), model, n_states, coupled)
     except Exception as exc:
         raise PluginError(
             f"{label}: a kernel failed on a test input: {_exception_line(exc)}"
@@ -419,7 +449,8 @@ def probe(instance, kind: str, model: np.ndarray) -> None:
     if all(np.isfinite(a).all() for a in plain) and not all(np.isfinite(a).all() for a in nan):
         # the outputs in call order (init's z feeds estimate): the first one spoilt is the reader
         first = next(i for i, a in enumerate(nan) if not np.isfinite(a).all())
-        name = _kernel_names(kind)[min(first, len(_kernel_names(kind)) - 1)][0]
+        names = _kernel_names(kind, len(fns) == 4, coupled)
+        name = names[min(first, len(names) - 1)][0]
         raise PluginError(
             f"{label}: its {name} kernel reads past the parameter vector: n_parameters = "
             f"{declared}, but the results depend on p[{declared}] or later; expected "

@@ -10,7 +10,8 @@ values.
 
 The copy lives in the compile cache (``<cache>/schemes/scheme_<key>.py``), named by a key
 made from the template's text, the engine's source hash and the identity of every bound
-function: its module, name, the text of its source file and the same of every compiled
+function: its name, the text of its source file, the values of the constants it reads
+from its globals (also those imported from elsewhere) and the same of every compiled
 function it calls. So the compiled kernel is cached on disk like the rest of shoal, and an
 edit of a plug-in's file gives a new key (a new kernel) rather than a stale one. A
 function whose key cannot be known from files (a closure, or code without a source file)
@@ -33,11 +34,12 @@ import threading
 from pathlib import Path
 
 import numba
+import numpy as np
 from numba.core.registry import CPUDispatcher
 
 from shoal.engine import jit
 
-__all__ = ["scheme_kernel", "scheme_key", "bound"]
+__all__ = ["scheme_kernel", "scheme_key", "is_ready", "bound"]
 
 _TEMPLATE = Path(__file__).with_name("kernel.py")
 _BEGIN = "# BINDINGS:"
@@ -79,6 +81,46 @@ def _called_dispatchers(fn: CPUDispatcher) -> list[CPUDispatcher]:
     return [glb[n] for n in sorted(names) if isinstance(glb.get(n), CPUDispatcher)]
 
 
+def _constant_text(value) -> str | None:
+    """A global's value as Numba freezes it into compiled code, or None if not a constant."""
+    if isinstance(value, bool | int | float | complex | str | bytes) or value is None:
+        return repr(value)
+    if isinstance(value, np.ndarray):
+        return f"array{value.shape}{value.dtype}:{hashlib.sha256(value.tobytes()).hexdigest()}"
+    if isinstance(value, tuple) and all(_constant_text(v) is not None for v in value):
+        return repr(tuple(_constant_text(v) for v in value))
+    return None
+
+
+def _constants(py) -> str:
+    """The values of the constants ``py`` reads from its globals (and as attributes of the
+    modules it names): Numba compiles them in, and they may come from another file."""
+    code = py.__code__
+    names = set(code.co_names)
+    for const in code.co_consts:
+        if inspect.iscode(const):
+            names.update(const.co_names)
+    glb = py.__globals__
+    out = []
+    for name in sorted(names):
+        if name not in glb:
+            continue
+        value = glb[name]
+        if inspect.ismodule(value):
+            for attr in sorted(names):
+                text = _constant_text(getattr(value, attr, _MISSING))
+                if text is not None:
+                    out.append(f"{name}.{attr}={text}")
+            continue
+        text = _constant_text(value)
+        if text is not None:
+            out.append(f"{name}={text}")
+    return ";".join(out)
+
+
+_MISSING = object()
+
+
 def _identity(fn: CPUDispatcher, seen: dict[int, str | None]) -> str | None:
     """What fixes ``fn``'s compiled code, as text; None if files cannot tell (closures)."""
     if id(fn) in seen:
@@ -93,8 +135,10 @@ def _identity(fn: CPUDispatcher, seen: dict[int, str | None]) -> str | None:
     except (OSError, TypeError):
         seen[id(fn)] = None
         return None
-    parts = [f"{py.__module__}:{py.__qualname__}:{hashlib.sha256(source).hexdigest()}"]
+    # not the module's name: the same file loaded from two places compiles the same code
+    parts = [f"{py.__qualname__}:{hashlib.sha256(source).hexdigest()}"]
     parts.append(repr(sorted((k, repr(v)) for k, v in fn.targetoptions.items())))
+    parts.append(_constants(py))
     for callee in _called_dispatchers(fn):
         if callee is fn:
             continue
@@ -251,6 +295,22 @@ def scheme_kernel(fns: tuple, discrete: bool = False, coupled: bool = False, sam
                 os.rmdir(temporary)
         _LOADED[key] = module
         return module
+
+
+def is_ready(
+    fns: tuple, discrete: bool = False, coupled: bool = False, sampled: bool = False
+) -> bool:
+    """Whether :func:`scheme_kernel` would find this scheme's kernel loaded or on disk
+    (False: it compiles, about 15 s)."""
+    key, cacheable = scheme_key(fns, discrete, coupled, sampled)
+    if key in _LOADED:
+        return True
+    if not cacheable:
+        return False
+    try:
+        return any(jit.cache_dir().rglob(f"scheme_{key}.advance_batch-*.nbi"))
+    except OSError:
+        return False
 
 
 def _write_once(path: Path, text: str) -> None:

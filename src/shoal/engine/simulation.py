@@ -41,7 +41,7 @@ from shoal.control.observers import (
     Observer,
     ObserverKernels,
 )
-from shoal.engine.codegen import scheme_kernel
+from shoal.engine.codegen import is_ready, scheme_kernel
 from shoal.engine.options import (
     _STEP_SECONDS,
     CHANNELS,
@@ -66,6 +66,7 @@ from shoal.model.vessel import (
 __all__ = [
     "BatchResult",
     "simulate",
+    "kernels_to_compile",
 ]
 
 # ---------------------------------------------------------------------------
@@ -129,6 +130,25 @@ class BatchResult:
         return self.records[..., off : off + 3]
 
 
+def _scheme_fns(observer: Observer, controller: Controller) -> tuple[tuple, bool, bool]:
+    """(init, estimate, derivative, update or None, control), discrete, coupled."""
+    ok = observer.kernels()
+    update = ok.update if isinstance(ok, ObserverKernels) else None
+    coupled = bool(getattr(controller, "coupled", False))
+    return (ok[0], ok[1], ok[2], update, controller.kernel()), update is not None, coupled
+
+
+def kernels_to_compile(runs: Sequence[Run], options: SimulationOptions) -> int:
+    """How many of the runs' scheme kernels :func:`simulate` would compile (none loaded in
+    this process or cached on disk)."""
+    todo = set()
+    for r in runs:
+        fns, discrete, coupled = _scheme_fns(r.observer, r.controller)
+        if not is_ready(fns, discrete, coupled, options.control_every > 0):
+            todo.add(tuple(id(f) for f in fns))
+    return len(todo)
+
+
 def _scheme(observer: Observer, controller: Controller, sampled: bool = False):
     """The compiled kernel module of a scheme, after checking its parts."""
     for part, n in ((observer, observer.n_parameters), (controller, controller.n_parameters)):
@@ -137,10 +157,7 @@ def _scheme(observer: Observer, controller: Controller, sampled: bool = False):
             raise ValueError(
                 f"{type(part).__name__}.parameters() has {got} values, its kernels read {n}"
             )
-    ok = observer.kernels()
-    update = ok.update if isinstance(ok, ObserverKernels) else None
-    coupled = bool(getattr(controller, "coupled", False))
-    fns = (ok[0], ok[1], ok[2], update, controller.kernel())
+    fns, discrete, coupled = _scheme_fns(observer, controller)
     sigs = (INIT_SIGNATURE, ESTIMATE_SIGNATURE, DERIVATIVE_SIGNATURE, UPDATE_SIGNATURE,
             COUPLED_CONTROL_SIGNATURE if coupled else CONTROL_SIGNATURE)  # fmt: skip
     for fn, sig in zip(fns, sigs, strict=True):
@@ -152,7 +169,6 @@ def _scheme(observer: Observer, controller: Controller, sampled: bool = False):
                 "a numba.njit function"
             )
         fn.compile(sig.args)
-    discrete = update is not None
     return scheme_kernel(fns, discrete=discrete, coupled=coupled, sampled=sampled), discrete
 
 
