@@ -393,3 +393,17 @@ def test_scheme_key_follows_an_imported_constant(tmp_path, monkeypatch):
     ctrl.kernel().py_func.__globals__["GAIN"] = 2.0  # as if gains_mod.py had been edited
     key2, _ = codegen.scheme_key((*obs, None, ctrl.kernel()), False, False)
     assert key1 != key2
+
+
+def test_a_cache_folder_that_cannot_be_written_compiles_in_memory(monkeypatch):
+    """The scheme's source cannot be written to the cache: the kernel still runs."""
+    run, opts = _paper(t_end=1.0)
+    run = dataclasses.replace(run, controller=Spring(1.0), nominal=[_UNIT] * 3, plant=[_UNIT] * 3)
+
+    def refuse(path, text):
+        raise PermissionError(13, "Permission denied", str(path))
+
+    monkeypatch.setattr(codegen, "_write_once", refuse)
+    monkeypatch.setattr(codegen, "_LOADED", {})
+    res = simulate(run, SimulationOptions(t_end=0.5))
+    assert res.status.shape == (1,)
