@@ -8,6 +8,7 @@ derandomized, so that every run of the suite draws the same examples.
 from __future__ import annotations
 
 import importlib.util
+import os
 import sys
 from pathlib import Path
 
@@ -67,5 +68,10 @@ def work(tmp_path, monkeypatch):
     home.mkdir()
     work.mkdir()
     monkeypatch.setenv("HOME", str(home))
+    if not os.environ.get("NUMBA_CACHE_DIR"):
+        # subprocesses keep this process's compiled kernels (else ~15 s per scheme each)
+        from shoal.engine.jit import cache_dir
+
+        monkeypatch.setenv("SHOAL_CACHE_DIR", str(cache_dir().parent))
     monkeypatch.chdir(work)
     return work

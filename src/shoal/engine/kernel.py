@@ -661,11 +661,11 @@ def _advance_coupled(n0, n1, rd, settings, xp, xo, held, rec, acc, fail_row):
 _advance = _advance_coupled if COUPLED else _advance_uncoupled
 
 
-@kernel(_START_SIGNATURE, parallel=True, _nrt=True)
+@kernel(_START_SIGNATURE, _nrt=True)
 def start_batch(model_nom, x0, obs_p, xp, xo, acc):
     """Initial states of every run: the plant's x0, the observer's init, empty accumulators."""
-    for i in prange(x0.shape[0]):
-        meas = np.empty(8)
+    meas = np.empty(8)
+    for i in range(x0.shape[0]):
         for v in range(x0.shape[1]):
             for j in range(6):
                 xp[i, v, j] = x0[i, v, j]
