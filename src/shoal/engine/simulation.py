@@ -3,20 +3,24 @@
 For each run (one fleet of followers with its scheme) and each RK4 stage the
 engine evaluates, per vessel, the whole loop at the stage's state and time::
 
-    leader (path) -> formation eta_d -> observer theta_hat -> controller tau_c
-    -> actuator clip tau (Eq. 38) -> plant nu_dot (Eq. 2, plant parameters)
-    -> observer dz/dt (nominal model, applied tau)
+    leader (path) -> formation eta_d -> measurement -> observer theta_hat
+    -> controller tau_c -> actuator clip tau (Eq. 38) -> plant nu_dot (Eq. 2, plant
+    parameters) -> observer dz/dt (nominal model, applied tau)
 
 so plant, observer and controller are integrated together with classical
-4th-order Runge-Kutta at step ``dt``. Runs are independent and are spread over
-all cores (``numba.prange``); runs with the same observer and controller
-functions share one compiled kernel, which Numba caches on disk.
+4th-order Runge-Kutta at step ``dt`` (continuous control), or the measurement,
+observer and controller run every ``control_period`` with the command held in between
+(sampled-data control; see :mod:`shoal.engine.kernel`). Runs are independent and are
+spread over all cores (``numba.prange``); each scheme (observer and controller kernels)
+has its own compiled kernel (:mod:`shoal.engine.codegen`), cached on disk.
 
 At every step the engine accumulates metrics (trapezoidal rule over the steps,
 see :mod:`shoal.report.metrics`) and, every ``record_interval``, records eta, nu,
 eta_d, eta_e, v_e, tau_c, tau, theta and theta_hat. It stops a run whose state
 becomes non-finite or runs away (speed, yaw rate, position error or observer
 state beyond :class:`DivergenceCriteria`) and reports time, vessel and state.
+The batch advances a chunk of steps per kernel call, so that progress can be reported
+and signals handled between calls.
 """
 
 from __future__ import annotations
