@@ -57,6 +57,13 @@ def serve(
     from shoal.scenario.schema import ScenarioFileError
     from shoal.serve.controls import Tuning
 
+    try:
+        import panel  # noqa: F401 (the page's library, an optional extra)
+    except ImportError:
+        raise _bad_input(
+            "shoal serve needs Panel, which is not installed: pip install 'shoal[serve]' "
+            "(or pip install panel)"
+        ) from None
     if not 0 <= port <= 65535:
         raise _bad_input(f"--port must be from 0 to 65535, got {port}")
     try:
