@@ -231,7 +231,8 @@ class Tuning:
                 out["vessels.*.tau_max"] = None  # the control sets every vessel's
             if c.key == "eso_bandwidth" and self.base_spec.eso.gains != "bandwidth":
                 out["eso.gains"] = "bandwidth"
-        names = tuple(setting.get("schemes", self.initial["schemes"]))
+        given = set(setting.get("schemes", self.initial["schemes"]))
+        names = tuple(n for n in self.scheme_names if n in given)  # in the file's order
         if names != self.initial["schemes"]:
             raw = self._raw["schemes"]
             out["schemes"] = [raw[self.scheme_names.index(n)] for n in names]

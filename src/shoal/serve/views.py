@@ -2,8 +2,8 @@
 
 :func:`outcome_of` runs a validated setting with :func:`shoal.engine.simulation.simulate`
 (the call ``shoal run`` makes) and computes its metrics. :class:`Figures` draws the current
-setting in colour and the previous one faded behind it (the browser draws them: the server
-only sends the new data):
+setting in colour and the previous one faded (the browser draws them: the server only sends
+the new run's data):
 
 * the formation: every vessel's track per scheme, north (x) up and east (y) to the right at one
   scale, with the desired tracks dashed; the frame is the desired tracks with a margin (pan or
@@ -11,9 +11,10 @@ only sends the new data):
 * the errors: x_e and y_e (m) per vessel over time, the formation threshold (+-0.5 m) dotted;
 * the forces: the applied tau_u, tau_v (N) and tau_r (N m) per vessel, the limits dashed.
 
-A click on a scheme in the legend hides it (and the error axes then fit the others). Lines
-are drawn from every k-th record (at most :data:`POINTS_PER_LINE` points); the numbers in the
-tables come from the engine's accumulators over every RK4 step, as in ``shoal run``.
+A click on a scheme in the legend hides its tracks; the checkboxes of the page choose the
+schemes compared (the error axes fit the schemes drawn). Lines are drawn from every k-th
+record (at most :data:`POINTS_PER_LINE` points); the numbers in the tables come from the
+engine's accumulators over every RK4 step, as in ``shoal run``.
 """
 
 from __future__ import annotations
@@ -30,9 +31,10 @@ from shoal.usertext import html_text
 
 __all__ = ["Outcome", "outcome_of", "Figures", "tables_html", "POINTS_PER_LINE"]
 
-POINTS_PER_LINE = 800
+POINTS_PER_LINE = 500
 """Most points drawn per line (every k-th record); the metrics use every step."""
-_FADED = {"alpha": 0.28, "lw": 0.9}
+_STYLE = {"a": {"alpha": 1.0, "line_width": 1.6}, "b": {"alpha": 0.28, "line_width": 1.0}}
+"""Line styles: the current setting ("a" here) and the previous one, faded ("b")."""
 
 
 @dataclass
@@ -73,21 +75,27 @@ def _stride(n: int) -> int:
     return max(1, math.ceil(n / POINTS_PER_LINE))
 
 
-_EMPTY = {"t": np.zeros(0), "x": np.zeros(0), "y": np.zeros(0)}
+_COLUMNS = ("t", "north", "east", "x_e", "y_e", "tau_u", "tau_v", "tau_r")
+
+
+def _empty() -> dict:
+    return {c: np.zeros(0, dtype=np.float32) for c in _COLUMNS}
 
 
 class Figures:
     """The page's Bokeh figures of one browser session, updated in place on every rerun.
 
-    Every line has its own ``ColumnDataSource`` named ``"KIND|WHEN|SCHEME|VESSEL"`` (KIND
-    formation, x_e, y_e, tau_u, tau_v or tau_r; WHEN now or before; VESSEL from 1), with
-    the columns ``t`` (s) and ``y``, and ``x`` for the tracks (north x, m). So the browser's
-    copy of any drawn line can be read back (the page's test does).
+    Each (scheme, vessel) has two line sets, each with a ``ColumnDataSource``: the current
+    setting's is named ``"now|SCHEME|VESSEL"`` (VESSEL from 1), the previous one's
+    ``"before|SCHEME|VESSEL"``. Their columns are t (s), north and east (x, y: m), x_e, y_e (m),
+    tau_u, tau_v (N) and tau_r (N m), as float32 (drawn, not computed with); every panel of
+    that scheme and vessel reads its columns. On a rerun the two sets swap roles (names and
+    styles): the previous setting's data is in the browser already, so only the new run is
+    sent. The browser's copy of a line can be read back by its source's name (the test does).
     """
 
-    KINDS = (("x_e", "eta_e", 0, "x_e (m)"), ("y_e", "eta_e", 1, "y_e (m)"),
-             ("tau_u", "tau", 0, "tau_u (N)"), ("tau_v", "tau", 1, "tau_v (N)"),
-             ("tau_r", "tau", 2, "tau_r (N m)"))  # fmt: skip
+    PANELS = (("x_e", "x_e (m)"), ("y_e", "y_e (m)"), ("tau_u", "tau_u (N)"),
+              ("tau_v", "tau_v (N)"), ("tau_r", "tau_r (N m)"))  # fmt: skip
 
     def __init__(self, scheme_names: list[str], n_vessels: int):
         from bokeh.core.properties import value
@@ -99,120 +107,140 @@ class Figures:
         self.n = n_vessels
         styles = scheme_styles(self.names)
         dash = {"-": "solid", "--": "dashed", "-.": "dashdot", ":": "dotted"}
-        self.sources: dict[tuple, ColumnDataSource] = {}
-        self.renderers: dict[tuple, list] = {}
+        keys = [(name, v) for name in self.names for v in range(1, n_vessels + 1)]
+        # two sets of lines, "a" and "b"; one shows the current setting, the other the previous
+        self.sources = {
+            s: {k: ColumnDataSource(_empty(), name=f"{when}|{k[0]}|{k[1]}") for k in keys}
+            for s, when in (("a", "now"), ("b", "before"))
+        }
+        self.renderers: dict[str, dict[tuple, list]] = {"a": {}, "b": {}}
+        self.role = {"now": "a", "before": "b"}
         self.spans: dict[tuple, list] = {}
         self.x_range, self.y_range = Range1d(0, 1), Range1d(0, 1)
         tools = "pan,wheel_zoom,box_zoom,reset,save"
 
-        def lines(fig, kind, xcol, ycol, v):
+        def lines(fig, x: str, y: str, v: int):
             for name in self.names:
                 st = styles[name]
-                for when in ("before", "now"):
-                    key = (kind, when, name, v)
-                    src = ColumnDataSource(dict(_EMPTY), name="|".join(map(str, key)))
-                    self.sources[key] = src
+                for which in ("a", "b"):
                     r = fig.line(
-                        xcol, ycol, source=src, color=st["color"],
-                        line_dash=dash.get(st["ls"], "solid"),
-                        line_width=1.0 if when == "before" else 1.6,
-                        alpha=_FADED["alpha"] if when == "before" else 1.0,
+                        x, y, source=self.sources[which][(name, v)], color=st["color"],
+                        line_dash=dash.get(st["ls"], "solid"), visible=False, **_STYLE[which],
                     )  # fmt: skip
-                    self.renderers.setdefault((kind, when, name), []).append(r)
+                    self.renderers[which].setdefault((name, v), []).append(r)
 
-        # formation: north x up, east y to the right, at one scale (square frame and ranges)
-        fmap = figure(frame_width=400, frame_height=400, x_range=self.x_range, y_range=self.y_range,
-                      title="Formation: tracks (desired: thin black)", tools=tools,
-                      x_axis_label="east y (m)", y_axis_label="north x (m)")  # fmt: skip
-        self.desired = []
-        for v in range(n_vessels):
-            src = ColumnDataSource(dict(_EMPTY), name=f"desired|{v + 1}")
-            fmap.line("y", "x", source=src, color="#333333", line_width=0.8, line_dash="dashed")
-            self.desired.append(src)
-            lines(fmap, "formation", "y", "x", v + 1)
-        items = [LegendItem(label=value(n), renderers=self.renderers[("formation", "now", n)])
-                 for n in self.names]  # fmt: skip
+        # formation: north x up, east y to the right, at one scale (a square frame and ranges)
+        fmap = figure(frame_width=400, frame_height=400, x_range=self.x_range,
+                      y_range=self.y_range, title="Formation: tracks (desired: thin black)",
+                      tools=tools, x_axis_label="east y (m)",
+                      y_axis_label="north x (m)")  # fmt: skip
+        self.desired = ColumnDataSource({"xs": [], "ys": []}, name="desired")
+        fmap.multi_line("xs", "ys", source=self.desired, color="#333333", line_width=0.8,
+                        line_dash="dashed")  # fmt: skip
+        for v in range(1, n_vessels + 1):
+            lines(fmap, "east", "north", v)
+        items = []
+        for n in self.names:  # a swatch in the current style; a click hides the tracks
+            st = styles[n]
+            swatch = fmap.line([], [], color=st["color"], line_dash=dash.get(st["ls"], "solid"),
+                               **_STYLE["a"])  # fmt: skip
+            tracks = [self.renderers[w][(n, v)][0] for w in "ab" for v in range(1, n_vessels + 1)]
+            items.append(LegendItem(label=value(n), renderers=[swatch, *tracks]))
         self.legend = Legend(items=items, click_policy="hide", label_text_font_size="9pt")
         fmap.add_layout(self.legend, "right")
         self.formation = fmap
 
+        # time (s) is shared by the panels of one grid (a model in two panes breaks the layout)
+        t_errors, t_forces = DataRange1d(), DataRange1d()
         grids = {}
-        # time (s), shared by the panels of one grid (a model in two panes breaks Panel's layout)
-        shared_t = {"x_e": DataRange1d(), "tau_u": DataRange1d()}
-        shared_t.update(y_e=shared_t["x_e"], tau_v=shared_t["tau_u"], tau_r=shared_t["tau_u"])
-        for kind, _, _, label in self.KINDS:
+        for column, label in self.PANELS:
             row = []
-            for v in range(n_vessels):
-                f = figure(width=330, height=175, tools=tools, x_range=shared_t[kind],
-                           y_axis_label=label if v == 0 else None,
-                           title=f"vessel {v + 1}" if kind in ("x_e", "tau_u") else "")  # fmt: skip
-                f.y_range.only_visible = True  # a hidden scheme leaves the range
+            for v in range(1, n_vessels + 1):
+                f = figure(width=330, height=175, tools=tools,
+                           x_range=t_forces if column.startswith("tau") else t_errors,
+                           y_axis_label=label if v == 1 else None,
+                           title=f"vessel {v}" if column in ("x_e", "tau_u") else "")  # fmt: skip
+                f.y_range.only_visible = True  # a scheme hidden in the legend leaves the range
                 f.title.text_font_size = "9pt"
-                lines(f, kind, "t", "y", v + 1)
-                if kind.startswith("tau"):
+                lines(f, "t", column, v)
+                if column.startswith("tau"):
                     spans = [Span(dimension="width", location=s, line_color="#b22222",
                                   line_dash="dashed", line_width=1) for s in (1, -1)]  # fmt: skip
-                    for s in spans:
-                        f.add_layout(s)
-                    self.spans[(kind, v)] = spans
+                    for sp in spans:
+                        f.add_layout(sp)
+                    self.spans[(column, v)] = spans
                 else:
                     for s in (0.5, -0.5):
                         f.add_layout(Span(dimension="width", location=s, line_color="#777777",
                                           line_dash="dotted", line_width=1))  # fmt: skip
                 row.append(f)
-            grids[kind] = row
+            grids[column] = row
         for f in grids["y_e"] + grids["tau_r"]:
             f.xaxis.axis_label = "t (s)"
         self.errors = gridplot([grids["x_e"], grids["y_e"]], toolbar_location="right")
         self.forces = gridplot([grids["tau_u"], grids["tau_v"], grids["tau_r"]],
                                toolbar_location="right")  # fmt: skip
+        self.drawn: Outcome | None = None
 
-    def _fill(self, when: str, out: Outcome | None) -> None:
-        have = set(out.names) if out is not None else set()
+    def _data(self, out: Outcome) -> dict[tuple, dict]:
+        k = _stride(len(out.result.time))
+        t = out.result.time[::k].astype(np.float32)
+        eta = out.result.channel("eta")[:, ::k].astype(np.float32)
+        e = out.result.channel("eta_e")[:, ::k].astype(np.float32)
+        tau = out.result.channel("tau")[:, ::k].astype(np.float32)
         data = {}
-        if out is not None:
-            k = _stride(len(out.result.time))
-            t = out.result.time[::k]
-            eta = out.result.channel("eta")[:, ::k]
-            by_channel = {c: out.result.channel(c)[:, ::k] for c in ("eta_e", "tau")}
-            for i, name in enumerate(out.names):
-                for v in range(min(self.n, eta.shape[2])):
-                    data[("formation", when, name, v + 1)] = {
-                        "t": t,
-                        "x": eta[i, :, v, 0],
-                        "y": eta[i, :, v, 1],
-                    }
-                    for kind, channel, j, _ in self.KINDS:
-                        y = by_channel[channel][i, :, v, j]
-                        data[(kind, when, name, v + 1)] = {"t": t, "x": y, "y": y}
-        for key, src in self.sources.items():
-            if key[1] == when:
-                src.data = data.get(key, dict(_EMPTY))
-        for (_, w, name), rs in self.renderers.items():
-            if w == when:
-                for r in rs:
-                    r.visible = name in have
+        for i, name in enumerate(out.names):
+            for v in range(min(self.n, eta.shape[2])):
+                data[(name, v + 1)] = {
+                    "t": t, "north": eta[i, :, v, 0], "east": eta[i, :, v, 1],
+                    "x_e": e[i, :, v, 0], "y_e": e[i, :, v, 1],
+                    "tau_u": tau[i, :, v, 0], "tau_v": tau[i, :, v, 1], "tau_r": tau[i, :, v, 2],
+                }  # fmt: skip
+        return data
 
     def update(self, out: Outcome, previous: Outcome | None) -> None:
         """Draw ``out`` in colour and ``previous`` (if any) faded behind it."""
-        self._fill("before", previous)
-        self._fill("now", out)
+        if previous is not None and previous is self.drawn:
+            # the previous run's data is in the browser already: its lines are faded, and
+            # the new data goes into the other set (changing styles and names is cheap;
+            # resending data or moving a source to another renderer is not)
+            self.role = {"now": self.role["before"], "before": self.role["now"]}
+        else:
+            previous = None
+            for src in self.sources[self.role["before"]].values():
+                src.data = _empty()
+        now, before = self.role["now"], self.role["before"]
+        data = self._data(out)
+        for key, src in self.sources[now].items():
+            src.data = data.get(key, _empty())
+            src.name = f"now|{key[0]}|{key[1]}"
+        for key, src in self.sources[before].items():
+            src.name = f"before|{key[0]}|{key[1]}"
+        for which, o, style in ((now, out, _STYLE["a"]), (before, previous, _STYLE["b"])):
+            have = set(o.names) if o is not None else set()
+            for (name, _), rs in self.renderers[which].items():
+                for r in rs:
+                    r.visible = name in have
+                    r.glyph.line_alpha, r.glyph.line_width = style["alpha"], style["line_width"]
         for item in self.legend.items:
             item.visible = item.label.value in set(out.names)
         k = _stride(len(out.result.time))
         eta_d = out.result.channel("eta_d")[0, ::k]
-        for v, src in enumerate(self.desired):
-            src.data = {"t": out.result.time[::k], "x": eta_d[:, v, 0], "y": eta_d[:, v, 1]}
+        self.desired.data = {
+            "xs": [eta_d[:, v, 1].astype(np.float32) for v in range(self.n)],
+            "ys": [eta_d[:, v, 0].astype(np.float32) for v in range(self.n)],
+        }
         xy = eta_d[:, : self.n, :2]
         lo, hi = np.nanmin(xy, axis=(0, 1)), np.nanmax(xy, axis=(0, 1))
         half = 0.5 * float(np.max(hi - lo)) * 1.15 + 5.0
         mid = 0.5 * (lo + hi)
         self.x_range.start, self.x_range.end = float(mid[1] - half), float(mid[1] + half)
         self.y_range.start, self.y_range.end = float(mid[0] - half), float(mid[0] + half)
-        for (kind, v), spans in self.spans.items():
-            j = {"tau_u": 0, "tau_v": 1, "tau_r": 2}[kind]
-            lim = float(out.applied.scenario.vessels[v].tau_max[j])
+        for (column, v), spans in self.spans.items():
+            j = {"tau_u": 0, "tau_v": 1, "tau_r": 2}[column]
+            lim = float(out.applied.scenario.vessels[v - 1].tau_max[j])
             spans[0].location, spans[1].location = lim, -lim
+        self.drawn = out
 
 
 # ---------------------------------------------------------------------------
