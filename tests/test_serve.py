@@ -407,3 +407,49 @@ def test_the_page_in_chromium(server, tmp_path):
     out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 143, out
     assert "Traceback" not in out
+
+
+def test_user_text_on_the_page_is_text(tmp_path):
+    """A scheme named with HTML and a description with markup reach the page as text."""
+    from shoal.serve.views import Outcome, tables_html
+
+    name = '<img src=x onerror="alert(1)">&amp;'
+    text = ZIGZAG.read_text().replace('{ name = "SC-HGO"', "{ name = '" + name + "'")
+    path = tmp_path / "zz.toml"
+    path.write_text(text)
+    tuning = Tuning(path)
+    assert name in tuning.scheme_names
+    applied = tuning.apply({})
+    short = load_scenario(path, {"simulation.t_end": 2.0})
+    result = simulate(short.runs(), short.options)
+    mt = metrics_table(result)
+    out = Outcome(applied, result, mt, comparison_table(mt), 0.0, 1)
+    comparison, vessels = tables_html(out, out)
+    assert name not in comparison and name not in vessels
+    assert "&lt;img src=x onerror=&quot;alert(1)&quot;&gt;&amp;amp;" in comparison
+
+
+def test_page_refuses_then_resets_in_process(paper, monkeypatch):
+    """The page object without a browser: a refused value keeps the last run and disables the
+    export; an engine error is shown, not raised; reset gives the file's setting back."""
+    from shoal.serve.app import TuningPage
+
+    page = TuningPage(paper)
+    assert page.count == 1 and not page.download.disabled
+    page.inputs["hgo_gain"][0].value = -3.0
+    assert page.count == 1 and page.download.disabled
+    assert "hgo.gain" in page.messages.object and "expected a number &gt; 0" in page.messages.object
+    import shoal.serve.app as app
+
+    def broken(applied, number):
+        raise RuntimeError("a kernel failure")
+
+    with monkeypatch.context() as m:
+        m.setattr(app, "outcome_of", broken)
+        page.inputs["hgo_gain"][0].value = 4.0
+    assert page.count == 1 and "RuntimeError: a kernel failure" in page.messages.object
+    page._reset()
+    assert page.count == 2 and not page.download.disabled
+    assert page.setting() == paper.initial
+    exported = page._export().getvalue().decode()
+    assert 'name = "paper-tuned-' in exported and "# no value changed on the page" in exported

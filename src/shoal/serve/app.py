@@ -82,15 +82,15 @@ class TuningPage:
             )  # fmt: skip
             rows.append(pn.Row(label, *widgets))
         self.schemes = pn.widgets.CheckBoxGroup(
-            name="schemes", options=list(tuning.scheme_names), value=list(tuning.scheme_names),
+            options=list(tuning.scheme_names), value=list(tuning.scheme_names),
             inline=False, css_classes=["ctl-schemes"],
         )  # fmt: skip
         self.schemes.param.watch(self._changed, "value")
         self.download = pn.widgets.FileDownload(
             callback=self._export, filename="scenario.toml", label="Export scenario (.toml)",
-            button_type="primary", width=260, css_classes=["export"],
+            color="primary", width=260, css_classes=["export"],
         )  # fmt: skip
-        self.reset = pn.widgets.Button(name="Reset to the file", width=260, css_classes=["reset"])
+        self.reset = pn.widgets.Button(label="Reset to the file", width=260, css_classes=["reset"])
         self.reset.on_click(self._reset)
         self.messages = pn.pane.HTML("", css_classes=["messages"], stylesheets=[_CSS],
                                      sizing_mode="stretch_width")  # fmt: skip
