@@ -216,22 +216,31 @@ def test_export_is_a_file_shoal_runs_with_the_pages_scenario(paper, tmp_path):
     assert export_text(paper.apply(setting), "elsewhere")[0] == name
 
 
-def test_shoal_serve_refuses_bad_files_and_ports(tmp_path):
-    env = {**os.environ, "HOME": str(tmp_path), "PYTHONPATH": str(REPO / "src")}
+def test_shoal_serve_refuses_bad_files_and_ports(tmp_path, work):
+    from typer.testing import CliRunner
+
+    from shoal.cli.main import app as cli
+
     bad = tmp_path / "bad.toml"
     bad.write_text(PAPER.read_text().replace("\nkp = 10.0\n", "\nkp = [10.0, -1, 10.0]\n"))
     assert "\nkp = [10.0, -1, 10.0]\n" in bad.read_text()
     for args, expected in (
-        ([str(bad)], "controller.kp.2: expected a number > 0"),
         ([str(PAPER), "--port", "70000"], "--port must be from 0 to 65535"),
+        ([str(PAPER), "--host", "::1"], "an IPv6 address is not supported"),
+        ([str(tmp_path / "missing.toml")], "no such file"),
     ):
-        proc = subprocess.run(
-            [sys.executable, "-m", "shoal", "serve", *args], cwd=tmp_path, env=env,
-            capture_output=True, text=True, timeout=120,
-        )  # fmt: skip
-        assert proc.returncode == 2, proc.stdout + proc.stderr
-        assert expected in proc.stdout
-        assert "Traceback" not in proc.stdout + proc.stderr
+        out = CliRunner().invoke(cli, ["serve", *args])
+        assert out.exit_code == 2, out.output
+        assert expected in " ".join(out.output.split())
+    # through the real entry point: one line per problem, exit 2, no traceback
+    env = {**os.environ, "HOME": str(tmp_path), "PYTHONPATH": str(REPO / "src")}
+    proc = subprocess.run(
+        [sys.executable, "-m", "shoal", "serve", str(bad)], cwd=tmp_path, env=env,
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "controller.kp.2: expected a number > 0" in proc.stdout
+    assert "Traceback" not in proc.stdout + proc.stderr
 
 
 # ---------------------------------------------------------------------------
@@ -453,3 +462,39 @@ def test_page_refuses_then_resets_in_process(paper, monkeypatch):
     assert page.setting() == paper.initial
     exported = page._export().getvalue().decode()
     assert 'name = "paper-tuned-' in exported and "# no value changed on the page" in exported
+
+
+def test_serve_binds_loopback_by_default_and_warns_elsewhere(work, monkeypatch):
+    """`shoal serve` with a stand-in for the server: the address it is given and the lines it
+    prints (the real server is started by the browser test)."""
+    from typer.testing import CliRunner
+
+    import shoal.serve.app as app
+    from shoal.cli.main import app as cli
+
+    made = []
+
+    class Stub:
+        port = 5999
+
+        def __init__(self, tuning, host, port):
+            made.append((host, port, app._origins(host, port)))
+            self.io_loop = self
+
+        def start(self):
+            pass
+
+        def stop(self):
+            pass
+
+    monkeypatch.setattr(app, "make_server", Stub)
+    runner = CliRunner()
+    out = runner.invoke(cli, ["serve", str(PAPER)])
+    assert out.exit_code == 0, out.output
+    assert made[0][:2] == ("127.0.0.1", 5006)
+    assert set(made[0][2]) == {"127.0.0.1:5006", "localhost:5006"}
+    assert "http://127.0.0.1:5999/" in out.output and "warning" not in out.output
+    out = runner.invoke(cli, ["serve", str(PAPER), "--host", "0.0.0.0", "--port", "0"])
+    assert out.exit_code == 0, out.output
+    assert made[1][0] == "0.0.0.0" and made[1][1] > 0  # port 0: a free one, chosen here
+    assert "warning: listening on 0.0.0.0, not 127.0.0.1" in " ".join(out.output.split())

@@ -27,8 +27,7 @@ def _is_loopback(host: str) -> bool:
 
 
 def _free_port(host: str) -> int:
-    family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    with socket.socket(family, socket.SOCK_STREAM) as s:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind((host, 0))
         return s.getsockname()[1]
 
@@ -51,21 +50,23 @@ def serve(
     port: Annotated[int, typer.Option(help="Port (0: a free one, printed).")] = 5006,
 ) -> None:
     """Serve the live tuning page of a scenario: change gains, limits, the disturbance and the
-    schemes; every change reruns it and redraws the figures and the metrics table."""
+    schemes; every change reruns it and redraws the figures and the metrics table.
+
+    FILE is read once, at the start. The page's export is a download (a scenario file that
+    `shoal run` accepts); nothing is written on this machine. Ctrl-C stops the server.
+    """
     from shoal.cli.main import EXIT_BAD_INPUT, _bad_input, _cache_warm, _say_which_scenario, console
     from shoal.scenario.bundled import find_scenario
     from shoal.scenario.schema import ScenarioFileError
     from shoal.serve.controls import Tuning
 
-    try:
-        import panel  # noqa: F401 (the page's library, an optional extra)
-    except ImportError:
-        raise _bad_input(
-            "shoal serve needs Panel, which is not installed: pip install 'shoal[serve]' "
-            "(or pip install panel)"
-        ) from None
     if not 0 <= port <= 65535:
         raise _bad_input(f"--port must be from 0 to 65535, got {port}")
+    if ":" in host:  # Bokeh's check of the page's origin reads host:port, not IPv6 addresses
+        raise _bad_input(
+            f"--host {plain(host)}: an IPv6 address is not supported by the page's server; "
+            "give an IPv4 address (127.0.0.1, the default) or a host name"
+        )
     try:
         path = find_scenario(file if file is not None else "paper")
         if file is not None:
@@ -74,6 +75,13 @@ def serve(
     except ScenarioFileError as exc:
         console.print(f"[red]bad input:[/red] {plain(str(exc))}")
         raise typer.Exit(EXIT_BAD_INPUT) from None
+    try:
+        import panel  # noqa: F401 (the page's library, an optional extra)
+    except ImportError:
+        raise _bad_input(
+            "shoal serve needs Panel, which is not installed: pip install 'shoal[serve]' "
+            "(or pip install panel)"
+        ) from None
     if not _is_loopback(host):
         console.print(
             f"[yellow]warning:[/yellow] listening on {plain(host)}, not 127.0.0.1: whoever "
@@ -95,10 +103,9 @@ def serve(
             "give another --port (0 picks a free one) or --host"
         ) from None
     server.start()
-    shown = f"[{host}]" if ":" in host else host
     console.print(
         f"shoal serve: {plain(tuning.base_scenario.name)} ({plain(str(path))}) on "
-        f"http://{plain(shown)}:{server.port}/ (Ctrl-C to stop)",
+        f"http://{plain(host)}:{server.port}/ (Ctrl-C to stop)",
         soft_wrap=True,
     )
     try:

@@ -239,7 +239,7 @@ def _origins(host: str, port: int) -> list[str]:
     import socket
 
     names = {host, "localhost", "127.0.0.1"}
-    if host not in ("127.0.0.1", "localhost", "::1"):
+    if host not in ("127.0.0.1", "localhost"):
         names |= {socket.gethostname(), socket.getfqdn()}
     return sorted(f"{n}:{port}" for n in names if n)
 
