@@ -119,7 +119,8 @@ class TuningPage:
         self.main = pn.Column(
             self.messages,
             self.status,
-            pn.Row(pn.pane.Bokeh(self.figures.formation), self.table),
+            # side by side where the window is wide enough, else the table below the map
+            pn.FlexBox(pn.pane.Bokeh(self.figures.formation), self.table, flex_wrap="wrap"),
             pn.pane.Bokeh(self.figures.errors),
             pn.pane.Bokeh(self.figures.forces),
             self.vessel_table,

@@ -100,7 +100,7 @@ class Figures:
     def __init__(self, scheme_names: list[str], n_vessels: int):
         from bokeh.core.properties import value
         from bokeh.layouts import gridplot
-        from bokeh.models import ColumnDataSource, DataRange1d, Legend, LegendItem, Range1d, Span
+        from bokeh.models import ColumnDataSource, DataRange1d, Legend, LegendItem, Span
         from bokeh.plotting import figure
 
         self.names = list(scheme_names)
@@ -116,7 +116,6 @@ class Figures:
         self.renderers: dict[str, dict[tuple, list]] = {"a": {}, "b": {}}
         self.role = {"now": "a", "before": "b"}
         self.spans: dict[tuple, list] = {}
-        self.x_range, self.y_range = Range1d(0, 1), Range1d(0, 1)
         tools = "pan,wheel_zoom,box_zoom,reset,save"
 
         def lines(fig, x: str, y: str, v: int):
@@ -130,13 +129,18 @@ class Figures:
                     self.renderers[which].setdefault((name, v), []).append(r)
 
         # formation: north x up, east y to the right, at one scale (a square frame and ranges)
-        fmap = figure(frame_width=400, frame_height=400, x_range=self.x_range,
+        # the map's ranges fit the desired tracks only (a vessel that runs far off leaves the
+        # frame), at one scale on both axes (match_aspect)
+        self.x_range = DataRange1d(range_padding=0.12)
+        self.y_range = DataRange1d(range_padding=0.12)
+        fmap = figure(width=600, height=480, x_range=self.x_range, match_aspect=True,
                       y_range=self.y_range, title="Formation: tracks (desired: thin black)",
                       tools=tools, x_axis_label="east y (m)",
                       y_axis_label="north x (m)")  # fmt: skip
         self.desired = ColumnDataSource({"xs": [], "ys": []}, name="desired")
-        fmap.multi_line("xs", "ys", source=self.desired, color="#333333", line_width=0.8,
-                        line_dash="dashed")  # fmt: skip
+        desired = fmap.multi_line("xs", "ys", source=self.desired, color="#333333",
+                                  line_width=0.8, line_dash="dashed")  # fmt: skip
+        self.x_range.renderers = self.y_range.renderers = [desired]
         for v in range(1, n_vessels + 1):
             lines(fmap, "east", "north", v)
         items = []
@@ -230,12 +234,6 @@ class Figures:
             "xs": [eta_d[:, v, 1].astype(np.float32) for v in range(self.n)],
             "ys": [eta_d[:, v, 0].astype(np.float32) for v in range(self.n)],
         }
-        xy = eta_d[:, : self.n, :2]
-        lo, hi = np.nanmin(xy, axis=(0, 1)), np.nanmax(xy, axis=(0, 1))
-        half = 0.5 * float(np.max(hi - lo)) * 1.15 + 5.0
-        mid = 0.5 * (lo + hi)
-        self.x_range.start, self.x_range.end = float(mid[1] - half), float(mid[1] + half)
-        self.y_range.start, self.y_range.end = float(mid[0] - half), float(mid[0] + half)
         for (column, v), spans in self.spans.items():
             j = {"tau_u": 0, "tau_v": 1, "tau_r": 2}[column]
             lim = float(out.applied.scenario.vessels[v - 1].tau_max[j])
