@@ -103,7 +103,13 @@ class TuningPage:
         about = (
             f"<b>{html_text(sc.name)}</b> from <code>{html_text(tuning.source)}</code> "
             f"(read once, at the start): {len(sc.vessels)} vessels, {sc.options.n_steps} RK4 "
-            f"steps of {sc.options.dt:g} s." + (f"<ul class='note'>{notes}</ul>" if notes else "")
+            f"steps of {sc.options.dt:g} s."
+            + (
+                f"<br><span class='note'>{html_text(sc.description)}</span>"
+                if sc.description
+                else ""
+            )
+            + (f"<ul class='note'>{notes}</ul>" if notes else "")
         )
         self.sidebar = pn.Column(
             pn.pane.HTML(about, stylesheets=[_CSS], width=400),
