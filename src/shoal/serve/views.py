@@ -154,7 +154,7 @@ class Figures:
         fmap.add_layout(self.legend, "right")
         self.formation = fmap
 
-        # time (s) is shared by the panels of one grid (a model in two panes breaks the layout)
+        # time (s) is shared by the panels of one grid
         t_errors, t_forces = DataRange1d(), DataRange1d()
         grids = {}
         for column, label in self.PANELS:
