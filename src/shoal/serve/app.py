@@ -133,7 +133,8 @@ class TuningPage:
             sizing_mode="stretch_width",
         )
         # The Bootstrap template: its files are Panel's own, served from here (the Fast
-        # templates fetch web fonts from the internet; the page must fetch nothing).
+        # templates fetch web fonts from the internet, and the page must fetch nothing; with
+        # no template, Panel 1.9.4 drew the two Bokeh grids blank here).
         self.layout = pn.template.BootstrapTemplate(
             title=f"shoal serve: {sc.name}", sidebar=[self.sidebar], main=[self.main],
             sidebar_width=450, header_background="#1f4e79",
