@@ -759,6 +759,7 @@ def _print_readings(scenario, chosen: str, options, main=None) -> None:
 
 
 __import__("shoal.cli.sweep", fromlist=["register"]).register(app)  # sweep, summarize (issue 4)
+__import__("shoal.cli.serve", fromlist=["register"]).register(app)  # serve (issue 12)
 
 
 if __name__ == "__main__":  # pragma: no cover
