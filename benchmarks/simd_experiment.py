@@ -18,7 +18,8 @@ the W lanes of a block, written so that LLVM vectorises it:
   diverges is flagged with its step and the block goes on;
 - sin and cos of each lane's heading are computed by an inlined polynomial
   (the fdlibm kernels after a two-part Cody-Waite reduction, within about an ulp of
-  libm), because a call to libm's scalar sin/cos stops the vectoriser;
+  libm); with ``libm_trig`` LLVM calls libm's sincos once per lane inside the
+  vectorised loop instead, and the results are bit-identical to the engine's;
 - the time-only terms (leader on the path, sin and cos of the disturbance frequency)
   are scalars per block, computed once per distinct stage time, with shoal's own
   ``leader_state``.
@@ -194,14 +195,16 @@ def sc_functions(fastmath: bool = False):
     return sat_fast, sat_value
 
 
-def build_kernel(W: int, fastmath: bool = False):
+def build_kernel(W: int, fastmath: bool = False, libm_trig: bool = False):
     """Compile the block integrator and the batch driver for W lanes per block.
 
     Returns ``(block, batch)``: ``block(wk, g, path, n_seg, speed)`` integrates one
     block's work buffer in place; ``batch(work, g, path, n_seg, speed)`` does every
     block of ``work`` (n_blocks, N_ROWS * W) in parallel. W is baked in as a constant
     (so the lane loops have a known trip count); the functions are compiled on first
-    call, not cached on disk.
+    call, not cached on disk. ``libm_trig`` calls libm's sin and cos instead of
+    :func:`sincos` (which keeps LLVM from vectorising the lane loop: a check of how much
+    of a difference from the engine comes from the polynomial).
     """
     if W < 1:
         raise ValueError(f"W (lanes per block) must be at least 1, got {W}")
@@ -275,7 +278,11 @@ def build_kernel(W: int, fastmath: bool = False):
             z30 = wk[(R_X + 12) * W + j] + h * wk[(kin + 12) * W + j]
             z31 = wk[(R_X + 13) * W + j] + h * wk[(kin + 13) * W + j]
             z32 = wk[(R_X + 14) * W + j] + h * wk[(kin + 14) * W + j]
-            s, c = sincos(psi)
+            if libm_trig:
+                s = math.sin(psi)
+                c = math.cos(psi)
+            else:
+                s, c = sincos(psi)
             ed0 = c * u - s * v  # eta_dot = R nu
             ed1 = s * u + c * v
             # desired state (formation.desired_state) with this lane's offset
@@ -531,14 +538,14 @@ def build_kernel(W: int, fastmath: bool = False):
     return block, batch
 
 
-_KERNELS: dict[tuple[int, bool], tuple] = {}
+_KERNELS: dict[tuple[int, bool, bool], tuple] = {}
 
 
-def kernels(W: int, fastmath: bool = False):
+def kernels(W: int, fastmath: bool = False, libm_trig: bool = False):
     """The compiled ``(block, batch)`` for W lanes, built once per process."""
-    key = (W, fastmath)
+    key = (W, fastmath, libm_trig)
     if key not in _KERNELS:
-        _KERNELS[key] = build_kernel(W, fastmath)
+        _KERNELS[key] = build_kernel(W, fastmath, libm_trig)
     return _KERNELS[key]
 
 
@@ -701,7 +708,7 @@ def work_buffers(packed: Packed, W: int) -> np.ndarray:
 
 
 def simd_simulate(runs, options: SimulationOptions, W: int = 4, threads: int | None = None,
-                  fastmath: bool = False):  # fmt: skip
+                  fastmath: bool = False, libm_trig: bool = False):  # fmt: skip
     """Integrate the runs with the SIMD kernel.
 
     Returns ``(acc, fail_step, seconds)``: ``acc`` (n_runs, max vessels, len(METRICS)),
@@ -710,7 +717,7 @@ def simd_simulate(runs, options: SimulationOptions, W: int = 4, threads: int | N
     ``seconds`` the time in the kernel (s).
     """
     packed = runs if isinstance(runs, Packed) else pack_lanes(runs, options)
-    _, batch = kernels(W, fastmath)
+    _, batch = kernels(W, fastmath, libm_trig)
     work = work_buffers(packed, W)
     old = numba.get_num_threads()
     numba.set_num_threads(max(1, min(threads or numba.config.NUMBA_NUM_THREADS,
@@ -763,7 +770,7 @@ _ARITH = ("vmul", "vadd", "vsub", "vdiv", "vsqrt", "vmax", "vmin", "vfmadd", "vf
           "vround", "vrndscale", "vand", "vxor", "vcmp", "vblendv")  # fmt: skip
 
 
-def vector_report(W: int, packed: Packed, fastmath: bool = False) -> dict:
+def vector_report(W: int, packed: Packed, fastmath: bool = False, libm_trig: bool = False) -> dict:
     """Compile the block for W lanes and count what its machine code does in vectors.
 
     Counts, in the assembly of the block function, the arithmetic instructions on packed
@@ -771,7 +778,7 @@ def vector_report(W: int, packed: Packed, fastmath: bool = False) -> dict:
     (``sd``), the square roots and divisions of each kind, the calls, and the LLVM IR's
     ``<N x double>`` vector types.
     """
-    block, _ = kernels(W, fastmath)
+    block, _ = kernels(W, fastmath, libm_trig)
     wk = work_buffers(packed, W)[0].copy()
     g = packed.g.copy()
     g[G_NSTEPS] = 1
@@ -814,6 +821,10 @@ def _c_yardstick(path: str, batch: int) -> dict:
     return {k: float(v) for k, v in found.items()}
 
 
+def _name(w: int, fastmath: bool, libm: bool) -> str:
+    return f"W={w}" + (" fastmath" if fastmath else "") + (" libm" if libm else "")
+
+
 def _fmt(values) -> str:
     return f"best {max(values):.1f}, median {statistics.median(values):.1f} runs/s"
 
@@ -831,13 +842,25 @@ def main(argv=None) -> None:
     ap.add_argument("--repeat", type=int, default=3, help="rounds (best and median reported)")
     ap.add_argument("--check-runs", type=int, default=4, help="perturbed runs in the check")
     ap.add_argument("--fastmath", action="store_true", help="also time the fastmath variant")
+    ap.add_argument(
+        "--libm",
+        action="store_true",
+        help="also time W=4 with libm's sin/cos (bit-identical to the engine)",
+    )
+    ap.add_argument("--libm-check", action="store_true",
+                    help="also run the batch at W=1 with libm's sin/cos and count the runs "
+                         "bit-identical to the engine's")  # fmt: skip
     ap.add_argument("--c-yardstick", default=os.environ.get("SHOAL_C_YARDSTICK"),
                     help="script that prints c_single_ms=... c_batch_runs_per_s=... for a "
                          "batch size (default: $SHOAL_C_YARDSTICK)")  # fmt: skip
     ap.add_argument("--json", type=Path, help="also write the figures to this JSON file")
     args = ap.parse_args(argv)
     widths = [int(w) for w in args.widths.split(",")]
-    variants = [(w, False) for w in widths] + ([(max(widths), True)] if args.fastmath else [])
+    variants = [(w, False, False) for w in widths]
+    if args.libm:
+        variants.append((4 if 4 in widths else max(widths), False, True))
+    if args.fastmath:
+        variants.append((max(widths), True, False))
     figures: dict = {"cpu": numba.config.CPU_NAME or "host", "threads": args.threads,
                      "batch": args.batch}  # fmt: skip
 
@@ -851,13 +874,13 @@ def main(argv=None) -> None:
     ref_acc = engine_metrics(ref)
     packed_check = pack_lanes(check, opts)
     figures["check"] = {}
-    for w, fm in variants:
+    for w, fm, lm in variants:
         t0 = time.perf_counter()
-        kernels(w, fm)
-        acc, fail, _ = simd_simulate(packed_check, opts, w, args.threads, fm)
+        kernels(w, fm, lm)
+        acc, fail, _ = simd_simulate(packed_check, opts, w, args.threads, fm, lm)
         div = fail >= 0
         diff = compare(acc, ref_acc)
-        name = f"W={w}" + (" fastmath" if fm else "")
+        name = _name(w, fm, lm)
         worst = max(diff, key=diff.get)
         iae = max(diff[k] for k in ("iae_x", "iae_y", "iae_ve"))
         figures["check"][name] = {
@@ -870,9 +893,9 @@ def main(argv=None) -> None:
               f"{len(METRICS)} metrics {diff[worst]:.2e} ({worst}); divergence flags equal: "
               f"{np.array_equal(div, ref.diverged)}")  # fmt: skip
     figures["vectorised"] = {}
-    for w, fm in variants:
-        rep = vector_report(w, packed_check, fm)
-        name = f"W={w}" + (" fastmath" if fm else "")
+    for w, fm, lm in variants:
+        rep = vector_report(w, packed_check, fm, lm)
+        name = _name(w, fm, lm)
         figures["vectorised"][name] = rep
         print(f"machine code {name}: packed double ops xmm {rep['xmm_pd']}, ymm {rep['ymm_pd']}, "
               f"zmm {rep['zmm_pd']}; scalar sd {rep['scalar_sd']}; vsqrtpd {rep['vsqrtpd']}, "
@@ -895,9 +918,9 @@ def main(argv=None) -> None:
         res = simulate(runs, opts)
         rates.setdefault("engine", []).append(args.batch / (time.perf_counter() - t0))
         eng = engine_metrics(res)
-        for w, fm in variants:
-            name = f"W={w}" + (" fastmath" if fm else "")
-            acc, fail, sec = simd_simulate(packed, opts, w, args.threads, fm)
+        for w, fm, lm in variants:
+            name = _name(w, fm, lm)
+            acc, fail, sec = simd_simulate(packed, opts, w, args.threads, fm, lm)
             div = fail >= 0
             rates.setdefault(name, []).append(args.batch / sec)
             last_acc[name] = (acc, div)
@@ -929,6 +952,15 @@ def main(argv=None) -> None:
               f"engine on all {args.batch} runs: max rel. diff "
               f"{figures['batch_max_rel_diff_iae'][name]:.1e}")  # fmt: skip
     figures["best"] = best_name
+    if args.libm_check:
+        simd_simulate(packed_check, opts, 1, args.threads, libm_trig=True)  # compile
+        acc, fail, sec = simd_simulate(packed, opts, 1, args.threads, libm_trig=True)
+        same = int(np.sum(np.all(acc == eng, axis=(1, 2))))
+        figures["libm_check"] = {"bit_identical_runs": same, "runs_per_s": args.batch / sec}
+        print(
+            f"  SIMD W=1 with libm's sin/cos: {args.batch / sec:.1f} runs/s; runs whose "
+            f"{len(METRICS)} metrics are bit-identical to the engine's: {same} of {args.batch}"
+        )
     if args.json:
         args.json.write_text(json.dumps(figures, indent=1))
 
