@@ -798,7 +798,7 @@ def vector_report(W: int, packed: Packed, fastmath: bool = False, libm_trig: boo
             count[f"{reg}_pd"] += 1
     for name in ("vsqrtpd", "vdivpd", "vsqrtsd", "vdivsd"):
         count[name] = sum(1 for ln in ops if ln.split()[0] == name)
-    count["calls"] = sorted({ln.split()[-1] for ln in lines if ln.startswith("call")})
+    count["calls"] = sum(1 for ln in lines if ln.startswith("call"))  # leader, sin/cos, NRT
     for n in (2, 4, 8, 16):
         count[f"ir_<{n} x double>"] = ir.count(f"<{n} x double>")
     return count
