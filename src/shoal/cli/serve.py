@@ -55,7 +55,7 @@ def serve(
     FILE is read once, at the start. The page's export is a download (a scenario file that
     `shoal run` accepts); nothing is written on this machine. Ctrl-C stops the server.
     """
-    from shoal.cli.main import EXIT_BAD_INPUT, _bad_input, _cache_warm, _say_which_scenario, console
+    from shoal.cli.main import EXIT_BAD_INPUT, _bad_input, _say_which_scenario, console
     from shoal.scenario.bundled import find_scenario
     from shoal.scenario.schema import ScenarioFileError
     from shoal.serve.controls import Tuning
@@ -90,12 +90,18 @@ def serve(
     try:
         if port == 0:
             port = _free_port(host)
+        from shoal.engine.simulation import kernels_to_compile
         from shoal.serve.app import make_server
         from shoal.serve.views import outcome_of
 
-        if not _cache_warm():
-            console.print("compiling the engine (first run after an install or an edit, ~20 s) ...")
-        outcome_of(tuning.apply({}), 0)  # compiled (or loaded) before the first page
+        first = tuning.apply({})
+        n_compile = kernels_to_compile(first.scenario.runs(), first.scenario.options)
+        if n_compile:
+            console.print(
+                f"compiling {n_compile} scheme kernel{'s' * (n_compile > 1)} (the first run of "
+                "a scheme after an install or an edit, about 15 s each; cached on disk) ..."
+            )
+        outcome_of(first, 0)  # compiled (or loaded) before the first page
         server = make_server(tuning, host, port)
     except OSError as exc:
         raise _bad_input(
