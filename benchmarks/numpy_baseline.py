@@ -263,7 +263,18 @@ def formation_reference(
 class _Config:
     """Everything the closed-loop right-hand side needs (fixed during a run)."""
 
-    def __init__(self, scheme, limits, eso_gains, hgo_gain, plant_scale, baseline, cbar_mode):
+    def __init__(
+        self,
+        scheme,
+        limits,
+        eso_gains,
+        hgo_gain,
+        plant_scale,
+        baseline,
+        cbar_mode,
+        eso_beta=ESO_B,
+        eso_delta=(ESO_D, ESO_D, ESO_D),
+    ):
         self.scheme = scheme
         self.observer = {"sc-eso": "eso", "eso": "eso", "hgo": "hgo", "none": "none"}[scheme]
         if scheme == "sc-eso":
@@ -280,6 +291,8 @@ class _Config:
             scale = ESO_D ** (1.0 - ESO_B)
             eso_gains = (scale * 3 * ESO_W0, scale * 3 * ESO_W0**2, scale * ESO_W0**3)
         self.l1, self.l2, self.l3 = (float(g) for g in eso_gains)
+        self.beta = float(eso_beta)
+        self.delta = tuple(float(d) for d in eso_delta)  # fal's delta_1..3, one per equation
         self.hgo_gain = float(hgo_gain)
         self.cbar_mode = cbar_mode
         self.nominal = Model(1.0)
@@ -355,10 +368,10 @@ def _closed_loop_rhs(t: float, y: np.ndarray, cfg: _Config, rec=None, j: int = 0
             Mbar_inv = R @ Minv @ R.T
             G = -Mbar_inv @ (Cbar_eta @ eta_dot)
             B_tau = Mbar_inv @ R_tau
-            f = fal(z1 - eta, ESO_B, ESO_D)
-            dy[i, 6:9] = z2 - cfg.l1 * f
-            dy[i, 9:12] = z3 + G + B_tau - cfg.l2 * f
-            dy[i, 12:15] = -cfg.l3 * f
+            e1 = z1 - eta
+            dy[i, 6:9] = z2 - cfg.l1 * fal(e1, cfg.beta, cfg.delta[0])
+            dy[i, 9:12] = z3 + G + B_tau - cfg.l2 * fal(e1, cfg.beta, cfg.delta[1])
+            dy[i, 12:15] = -cfg.l3 * fal(e1, cfg.beta, cfg.delta[2])
         elif cfg.observer == "hgo":
             r = nu[2]
             S_r = skew(r)
@@ -404,6 +417,10 @@ def simulate_paper_numpy(
     plant_scale: float = 1.05,
     baseline: str = "literal",
     cbar: str = "kinematic",
+    eso_beta: float = ESO_B,
+    eso_delta=(ESO_D, ESO_D, ESO_D),
+    eta0=ETA0,
+    nu0=None,
 ) -> dict:
     """Simulate the paper's three-vessel closed loop with fixed-step RK4, step by step.
 
@@ -424,6 +441,10 @@ def simulate_paper_numpy(
     baseline : shaping used by the comparison schemes: "literal" (S = identity),
         "hard-clip" (S = clip at p), "observer-only" (S = SC function).
     cbar : "kinematic" (Cbar = -R M S(x_3) R^T) or "full" (R (C(R^T x) - M S(x_3)) R^T).
+    eso_beta, eso_delta : fal's exponent and its three linear-zone half widths (delta_1..3,
+        one per ESO equation); eso_gains must then be given for other than (0.5, 0.1).
+    eta0, nu0 : initial poses [x, y, psi] (m, m, rad; psi not wrapped) and body velocities
+        [u, v, r] (m/s, m/s, rad/s), each (3, 3); nu0 None means at rest.
 
     Returns
     -------
@@ -445,17 +466,21 @@ def simulate_paper_numpy(
     if record_every < 1:
         raise ValueError("record_every must be >= 1")
 
-    cfg = _Config(scheme, limits, eso_gains, hgo_gain, plant_scale, baseline, cbar)
+    cfg = _Config(
+        scheme, limits, eso_gains, hgo_gain, plant_scale, baseline, cbar, eso_beta, eso_delta
+    )
     n_steps = int(round(t_end / dt))
     n_rec = n_steps // record_every + 1
 
-    # Initial closed-loop state: eta(0), nu(0) = 0, observer states.
+    # Initial closed-loop state: eta(0), nu(0), observer states.
     y = np.zeros((3, 6 + cfg.n_obs))
-    y[:, 0:3] = ETA0
+    y[:, 0:3] = eta0
+    if nu0 is not None:
+        y[:, 3:6] = nu0
     if cfg.observer == "eso":
-        y[:, 6:9] = ETA0  # z1(0) = eta(0), z2(0) = z3(0) = 0
+        y[:, 6:9] = eta0  # z1(0) = eta(0), z2(0) = z3(0) = 0 (also for a moving start)
     elif cfg.observer == "hgo":
-        for i in range(3):  # xi(0) = Y Mbar eta_dot(0) (= 0 since nu(0) = 0)
+        for i in range(3):  # xi(0) = Y Mbar eta_dot(0) (= 0 when nu(0) = 0)
             R = rot(y[i, 2])
             y[i, 6:9] = cfg.hgo_gain * (R @ cfg.nominal.M @ R.T) @ (R @ y[i, 3:6])
 
