@@ -375,7 +375,12 @@ def test_each_runaway_criterion_trips_on_its_own(what):
     assert f[0] == 0.0 and f[1] == 0  # at the start, vessel 1
     np.testing.assert_array_equal(f[2:5], eta0)
     np.testing.assert_array_equal(f[5:8], nu0)
-    assert "runaway state in vessel 1" in res.failure_message(0)
+    eta = ", ".join(f"{x:.4g}" for x in eta0)
+    nu = ", ".join(f"{x:.4g}" for x in nu0)
+    assert res.failure_message(0) == (
+        f"run 0 (SC-ESO) diverged at t = 0.00 s: runaway state in vessel 1, "
+        f"eta = [{eta}], nu = [{nu}]"
+    )
     assert np.all(np.isnan(res.records[0]))
 
 
@@ -402,3 +407,33 @@ def test_non_finite_state_is_reported_as_such():
     res = simulate(run, SimulationOptions(dt=0.01, t_end=1.0, divergence=never))
     assert res.status.tolist() == [1]
     assert "non-finite state in vessel 1" in res.failure_message(0)
+
+
+def test_two_vessels_least_distance_and_wall_time():
+    import time
+
+    from shoal.report.metrics import metrics_table
+
+    run = _one_vessel([-10.0, 46.0, 0.0], [0.0, 0.0, 0.0])
+    scen = shoal.paper_scenario()
+    two = scen.runs()[0]
+    run = replace(
+        run,
+        nominal=two.nominal[:2],
+        plant=two.plant[:2],
+        eta0=two.eta0[:2],
+        nu0=two.nu0[:2],
+        offsets=two.offsets[:2],
+        disturbance=two.disturbance[:2],
+        tau_max=two.tau_max[:2],
+        tau_min=two.tau_min[:2],
+    )
+    opts = SimulationOptions(dt=0.01, t_end=5.0, record_interval=0.01)
+    t0 = time.perf_counter()
+    res = simulate(run, opts)
+    elapsed = time.perf_counter() - t0
+    assert 0 < res.wall_time <= elapsed
+    xy = res.channel("eta")[0, :, :, 0:2]
+    least = np.hypot(*(xy[:, 1] - xy[:, 0]).T).min()
+    table = metrics_table(res)
+    assert table["min_distance"].tolist() == pytest.approx([least, least], rel=1e-12)

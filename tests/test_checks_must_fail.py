@@ -124,3 +124,105 @@ def test_vessel_plant_wins_over_fleet_plant_scale():
     assert scales == pytest.approx([1.05, 1.0, 1.05], rel=1e-12)
     scen = parse_scenario(_vessel(3, "plant_scale = 0.9"), "t.toml")
     assert [v.plant.m11 / v.nominal.m11 for v in scen.vessels] == pytest.approx([1.05, 1.05, 0.9])
+
+
+# ---------------------------------------------------------------------------
+# defaults: a file that gives only what the paper's scenario must is the paper's scenario
+# ---------------------------------------------------------------------------
+
+MINIMAL = """
+name = "minimal"
+[simulation]
+t_end = "100 pi"
+[fleet]
+plant_scale = 1.05
+[path]
+start = [0.0, 50.0, 0.0]
+[[path.segments]]
+type = "line"
+length = "40 pi"
+[[path.segments]]
+type = "arc"
+radius = 20.0
+angle = "-pi"
+[[path.segments]]
+type = "line"
+length = "40 pi"
+[[vessels]]
+eta0 = [-10.0, 46.0, "1 deg"]
+offset = [0.0, 0.0, 0.0]
+[[vessels]]
+eta0 = [-15.0, 40.0, "1 deg"]
+offset = [0.0, -5.0, 0.0]
+[[vessels]]
+eta0 = [-20.0, 60.0, "1 deg"]
+offset = [0.0, 5.0, 0.0]
+"""
+
+
+def test_file_defaults_are_the_python_defaults():
+    # every default of the file format (schemes, gains, limits, thresholds, divergence
+    # criteria, ...) is the Python API's, which are the paper's where it gives them
+    import shoal
+    from shoal.scenario.definition import describe_scenario
+
+    ours = describe_scenario(parse_scenario(MINIMAL, "minimal.toml"))
+    preset = describe_scenario(shoal.paper_scenario())
+    for key in ("name", "description", "reference"):
+        ours.pop(key), preset.pop(key)
+    assert ours == preset
+
+
+# ---------------------------------------------------------------------------
+# more rules, both sides
+# ---------------------------------------------------------------------------
+
+
+def test_problem_count_is_in_words():
+    one = _problems(P, {"hgo.gain": -1.0})
+    two = _problems(P, {"hgo.gain": -1.0, "eso.bandwidth": -1.0})
+    assert len(one) == 1 and len(two) == 2
+    with pytest.raises(ScenarioFileError) as info:
+        parse_scenario(P, "t.toml", overrides={"hgo.gain": -1.0})
+    assert str(info.value).startswith("t.toml: 1 problem\n")
+    with pytest.raises(ScenarioFileError) as info:
+        parse_scenario(P, "t.toml", overrides={"hgo.gain": -1.0, "eso.bandwidth": -1.0})
+    assert str(info.value).startswith("t.toml: 2 problems\n")
+
+
+OWN_REFERENCE = """
+[reference]
+title = "Lab trial 12"
+schemes = ["SC-ESO", "ESO"]
+rows = [{ signal = "y", vessel = 2, method = "IAE", values = VALUES }]
+"""
+
+
+def _own_reference(values: str) -> str:
+    return P.split("[reference]")[0] + OWN_REFERENCE.replace("VALUES", values)
+
+
+def test_reference_rows_need_one_value_per_scheme():
+    parse_scenario(_own_reference("[1.5, 2.5]"), "t.toml")
+    fields = [f for f, _ in _problems(_own_reference("[1.5, 2.5, 3.5]"))]
+    assert fields == ["reference.rows.1.values"]
+    fields = [f for f, _ in _problems(_own_reference("[1.5]"))]
+    assert fields == ["reference.rows.1.values"]
+
+
+def test_nominal_symmetry_has_a_rounding_tolerance():
+    # a symmetric matrix written with rounding (1e-12 relative) is symmetric; 1e-6 is not
+    near = SYMMETRIC.replace("m32 = 1.0115", "m32 = 1.011500000001")
+    parse_scenario(_vessel(2, f"parameters = {near}"), "t.toml")
+    off = SYMMETRIC.replace("m32 = 1.0115", "m32 = 1.0116")
+    assert [f for f, _ in _problems(_vessel(2, f"parameters = {off}"))] == ["vessels.2.parameters"]
+
+
+def test_path_start_bounds_in_python():
+    from shoal.guidance.path import MAX_LENGTH, MAX_TURN, Line
+    from shoal.guidance.path import Path as LeaderPath
+
+    LeaderPath(start=(MAX_LENGTH, -MAX_LENGTH, MAX_TURN), segments=(Line(1.0),))
+    for start in ((0.0, 0.0, 1.01 * MAX_TURN), (0.0, 2 * MAX_LENGTH, 0.0), (0.0, 0.0)):
+        with pytest.raises(ValueError, match="path start"):
+            LeaderPath(start=start, segments=(Line(1.0),))

@@ -409,3 +409,40 @@ def test_claims_print_scheme_names_as_text():
         cli._print_claims([Check(f"Formation ({name}; pass: 75 +- 10 s)", "[bold]x", False)])
     text = cap.get()
     assert "[/red]" in text and "[bold]x" in text and "FAIL" in text
+
+
+def test_claims_of_a_diverged_main_scheme_fail_or_are_na():
+    res = _results(diverged={"SC-ESO": "run 0 (SC-ESO) diverged at t = 3.00 s"})
+    checks = claim_checks(res)
+    by_start = {c.claim.split(" ")[0] + " " + c.claim.split(" ")[1]: c for c in checks}
+    assert by_start["Formation is"].passed is False
+    assert by_start["The SC"].passed is False
+    assert by_start["The estimation"].passed is None
+    for c in (by_start["Formation is"], by_start["The SC"], by_start["The estimation"]):
+        assert c.measured == "SC-ESO: diverged or absent"
+    assert by_start["Every run"].passed is False
+
+
+def test_claims_without_table3_or_the_none_scheme_are_na():
+    res = _results()
+    res.table3 = None
+    c = _check(res, "SC-ESO lowest")
+    assert c.passed is None and "did not run" in c.measured
+    res = _results()
+    res.metrics = res.metrics[res.metrics["scheme"] != "none"]
+    c = _check(res, "Without observer")
+    assert c.passed is None and "no 'none' scheme" in c.measured
+
+
+def test_claim_texts_state_what_was_measured():
+    c = _check(_results(), "Formation")
+    assert c.measured == "last time outside: 80 s / 80 s / 80 s"
+    never = _check(_results({("SC-ESO", 2): {"time_to_formation": float("nan")}}), "Formation")
+    assert never.measured == "last time outside: 80 s / - s / 80 s (a vessel never formed)"
+    est = _check(_results(), "The estimation error")
+    assert "under 0.02 N after the transient" in est.claim and "t > 100 s" in est.claim
+    assert est.measured == "time under: 60% / 60% / 60%; mean error 0.01 / 0.01 / 0.01 N"
+    near = _check(_results(), "Without observer")
+    assert near.measured == "least distance 1 m"
+    force = _check(_results(), "The SC function")
+    assert force.measured == "peak |tau_c| u/v/r: 9/9.9/4 against limits 10/10/5"
