@@ -63,6 +63,10 @@ _SCENARIO = ["tests/test_checks_must_fail.py", "tests/test_validation.py"]
 _SCENARIO += ["tests/test_scenario_files.py"]
 _SWEEP = ["tests/test_sweeps.py::test_design_layout_and_seeds"]
 _SWEEP += ["tests/test_sweeps.py::test_latin_hypercube_and_truncated_normal"]
+# test_tables' CLI runs of whole scenarios take minutes: the claim checks' and the metric
+# tables' own tests are enough (-k applies to every file of the command)
+_CLAIMS = ["-k", "claim or formation or commanded or table3 or estimation or saturated"]
+_FAST_TABLES = ["-k", "not (declares_its_own or fleet_of_our_own or six_vessels)"]
 SCOPE: dict[str, list[str]] = {
     "control/observers.py": [_AWAY, "tests/test_observers.py"],
     "control/controllers.py": [_AWAY, "tests/test_engine.py", *_NOT_SLOW],
@@ -74,12 +78,17 @@ SCOPE: dict[str, list[str]] = {
     "guidance/formation.py": ["tests/test_path.py", _AWAY],
     "engine/options.py": _OPTIONS,
     "engine/simulation.py": _ENGINE,
-    "report/metrics.py": ["tests/test_tables.py", "tests/test_metadata.py", *_ENGINE],
-    "report/html.py": ["tests/test_tables.py"],
+    "report/metrics.py": [
+        "tests/test_tables.py",
+        "tests/test_metadata.py",
+        *_ENGINE,
+        *_FAST_TABLES,
+    ],
+    "report/html.py": ["tests/test_tables.py", *_CLAIMS],
     "scenario/schema.py": _SCENARIO,
     "scenario/files.py": _SCENARIO,
     "study/sampling.py": ["tests/test_metadata.py", "tests/test_validation.py", *_SWEEP],
-    "study/store.py": ["tests/test_metadata.py", "tests/test_sweep_faults.py"],
+    "study/store.py": ["tests/test_metadata.py", "tests/test_sweep_faults.py", "-k", "not dask"],
 }
 
 # Functions of a module outside the core's behaviour (text of messages, progress bars, the
@@ -306,11 +315,14 @@ def run(
     timeout: float,
     repo: Path = REPO,
     only: set[tuple] | None = None,
+    check_baseline: bool = True,
 ) -> None:
     """Run the mutants of modules (a seeded sample of each, or all), appending to out.
 
     repo is the tree whose tests run (a checkout of another commit for a score "before");
     only, if given, restricts the run to these (module, operator, occurrence).
+    check_baseline: first run the tests without a mutant (they must pass; it also sets
+    the timeout to 3 x their time + 60 s); without it, the timeout is timeout.
     """
     done = _done(out)
     work = Path(tempfile.mkdtemp(prefix="shoal-mutation-"))
@@ -336,6 +348,8 @@ def run(
                 continue
             stems = importers[Path(module).stem]
             _drop_compiled(cache, stems)
+            if not check_baseline:
+                baselines[tuple(tests)] = 0.0
             if tuple(tests) not in baselines:  # once per set of tests
                 base, base_s = _run_tests(work, tests, cache, timeout=1800)
                 if base != "passed":
@@ -372,12 +386,18 @@ def _key(m: dict) -> tuple:
     return (m["module"], m["operator"], m["occurrence"])
 
 
-def report(out: Path, modules: list[str], keys: set[tuple] | None = None) -> dict:
+def report(
+    out: Path, modules: list[str], keys: set[tuple] | None = None, base: Path | None = None
+) -> dict:
     """Killed / total per module and overall, equivalents excluded; prints the survivors.
 
-    keys, if given, restricts the count to these mutants (a sample).
+    keys, if given, restricts the count to these mutants (a sample). base, if given, is the
+    results file of an earlier run whose survivors out reran (--survivors-of): its mutants
+    count with their result in out where out has one.
     """
-    rows = [r for k, r in _done(out).items() if r["module"] in modules]
+    merged = dict(_done(base)) if base is not None else {}
+    merged.update(_done(out))
+    rows = [r for k, r in merged.items() if r["module"] in modules]
     rows = [r for r in rows if keys is None or _key(r) in keys]
     total = {"killed": 0, "survived": 0, "equivalent": 0, "seconds": 0.0}
     print(f"{'module':28s} {'killed':>7s} {'total':>6s} {'equiv':>6s} {'score':>7s}")
@@ -436,7 +456,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--survivors-of",
         type=Path,
-        help="run only the mutants that survived in this results file (a score 'after')",
+        help="run only the mutants that survived in this results file, and count its others "
+        "with the results of --out (a score 'after' more tests)",
+    )
+    ap.add_argument(
+        "--no-baseline",
+        action="store_true",
+        help="skip the run of each module's tests without a mutant (known to pass)",
     )
     ap.add_argument("--report", action="store_true", help="only print the score of --out")
     ap.add_argument("--list", action="store_true", help="print the scope and mutant counts")
@@ -454,12 +480,21 @@ def main(argv: list[str] | None = None) -> int:
         only = None
         if args.survivors_of is not None:
             only = {k for k, r in _done(args.survivors_of).items() if r["outcome"] == "passed"}
-        run(modules, args.sample, args.seed, args.out, args.timeout, args.repo.resolve(), only)
+        run(
+            modules,
+            args.sample,
+            args.seed,
+            args.out,
+            args.timeout,
+            args.repo.resolve(),
+            only,
+            not args.no_baseline,
+        )
         print(f"wall time {(time.perf_counter() - start) / 60:.1f} min")
     keys = None
     if args.sample is not None:
         keys = {_key(m) for mod in modules for m in sampled_mutants(mod, args.sample, args.seed)}
-    total = report(args.out, modules, keys)
+    total = report(args.out, modules, keys, args.survivors_of)
     return 0 if total["score"] >= 0.9 else 1
 
 

@@ -446,3 +446,35 @@ def test_claim_texts_state_what_was_measured():
     assert near.measured == "least distance 1 m"
     force = _check(_results(), "The SC function")
     assert force.measured == "peak |tau_c| u/v/r: 9/9.9/4 against limits 10/10/5"
+
+
+# The paper's Table 3 as printed (Fu et al. 2021), transcribed once more: the reference
+# numbers that every comparison and claim check uses must not change.
+PRINTED_TABLE3 = {
+    ("y_e1", "IAE"): (43.5229, 46.8453, 51.0188, 62.3349),
+    ("y_e1", "RMSE"): (5.8023, 6.2423, 6.7945, 8.2916),
+    ("y_e2", "IAE"): (68.7059, 71.9392, 77.3223, 149.6374),
+    ("y_e2", "RMSE"): (9.1452, 9.573, 10.2854, 19.8503),
+    ("y_e3", "IAE"): (70.3077, 72.588, 74.1627, 123.3579),
+    ("y_e3", "RMSE"): (9.358, 9.6589, 9.8679, 16.3768),
+    ("x_e1", "IAE"): (724.661, 788.2075, 789.1343, 864.3512),
+    ("x_e1", "RMSE"): (95.979, 104.3932, 104.5158, 114.4674),
+    ("x_e2", "IAE"): (905.6605, 1071.9, 1072.9, 1105.4),
+    ("x_e2", "RMSE"): (119.9877, 141.9806, 142.1105, 146.4097),
+    ("x_e3", "IAE"): (1356.0, 1375.1, 1385.9, 2624.7),
+    ("x_e3", "RMSE"): (179.6202, 182.153, 183.576, 347.4835),
+    ("|v_e1|", "IAE"): (25.3042, 26.5956, 30.2307, 36.2265),
+    ("|v_e1|", "RMSE"): (3.3568, 3.5276, 4.0084, 4.8015),
+    ("|v_e2|", "IAE"): (55.9452, 56.5582, 58.0371, 118.0017),
+    ("|v_e2|", "RMSE"): (7.9342, 8.0152, 8.2104, 16.1418),
+    ("|v_e3|", "IAE"): (61.5521, 59.3313, 64.5834, 80.7873),
+    ("|v_e3|", "RMSE"): (8.6783, 8.3844, 9.0763, 11.2202),
+}
+
+
+def test_paper_table3_is_as_printed():
+    from shoal.report.metrics import FU2021, PAPER_TABLE3
+
+    assert PAPER_TABLE3 == PRINTED_TABLE3
+    assert list(PAPER_TABLE3) == list(PRINTED_TABLE3)  # the paper's row order
+    assert FU2021.schemes == ("SC-ESO", "ESO", "HGO", "none")
