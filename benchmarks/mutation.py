@@ -16,7 +16,8 @@ mutant into the source file, so Numba compiles the mutant itself
 sources, so a mutant in one of them is compiled afresh: about 15-25 s).
 
 Safety: the mutants are written into a copy of the repository in a temporary
-folder, never into the working tree, and that copy's Numba cache is its own.
+folder (``$TMPDIR/shoal-mutation-*/work``), never into the working tree, and that
+copy's Numba cache is its own (kept beside it for the next run).
 
 Usage (one process, niced; results are appended to --out, so a rerun resumes
 and skips the mutants already done)::
@@ -33,6 +34,7 @@ The scope is :data:`SCOPE` (module -> the test files that cover it).
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import random
@@ -325,11 +327,19 @@ def run(
     the timeout to 3 x their time + 60 s); without it, the timeout is timeout.
     """
     done = _done(out)
-    work = Path(tempfile.mkdtemp(prefix="shoal-mutation-"))
+    # A fixed place per tree, so that the next run finds the kernels compiled (Numba keys
+    # its cache by the source's path and stamp; copy2 keeps the stamps). "dirty" marks a
+    # cache that may hold a mutant's code (a run stopped mid-mutant): it is then cleared.
+    tag = hashlib.sha256(str(repo).encode()).hexdigest()[:12]
+    base = Path(tempfile.gettempdir()) / f"shoal-mutation-{tag}"
+    work, cache, dirty = base / "work", base / "numba", base / "dirty"
+    if dirty.exists():
+        shutil.rmtree(cache, ignore_errors=True)
+        dirty.unlink()
+    shutil.rmtree(work, ignore_errors=True)
     try:
         _copy_repo(repo, work)
         (work / "home").mkdir()
-        cache = work / "numba"
         importers = _importers(work)
         baselines: dict[tuple, float] = {}  # tests -> their time without a mutant (s)
         for module in modules:
@@ -365,10 +375,12 @@ def run(
                     if mutated is None:
                         continue
                     _drop_compiled(cache, stems)
+                    dirty.touch()
                     path.write_text(mutated, encoding="utf-8")
                     outcome, seconds = _run_tests(work, tests, cache, limit)
                     path.write_text(original, encoding="utf-8")
                     _drop_compiled(cache, stems)
+                    dirty.unlink()
                     before, after = _changed_line(original, mutated)
                     row = dict(m, outcome=outcome, seconds=round(seconds, 1))
                     row.update(original_line=before, mutant_line=after)
