@@ -50,6 +50,7 @@ REPO = Path(__file__).resolve().parents[1]
 # The core and, per module, the tests that cover it (only those run against its mutants:
 # a full suite per mutant would take hours). -x stops at the first failure.
 _AWAY = "tests/test_away_from_defaults.py"
+_MUST = "tests/test_checks_must_fail.py"
 _NOT_SLOW = ["-m", "not slow"]  # test_engine's solve_ivp comparison takes minutes
 _ENGINE = [_AWAY, "tests/test_engine.py", "tests/test_observers.py", *_NOT_SLOW]
 _OPTIONS = [*_ENGINE, "tests/test_checks_must_fail.py::test_file_defaults_are_the_python_defaults"]
@@ -63,6 +64,7 @@ _OPTIONS += [
 ]
 _SCENARIO = ["tests/test_checks_must_fail.py", "tests/test_validation.py"]
 _SCENARIO += ["tests/test_scenario_files.py"]
+_SCENARIO += ["tests/test_plugin_files.py::test_two_files_of_one_name_do_not_clash"]
 _SWEEP = ["tests/test_sweeps.py::test_design_layout_and_seeds"]
 _SWEEP += ["tests/test_sweeps.py::test_latin_hypercube_and_truncated_normal"]
 # test_tables' CLI runs of whole scenarios take minutes: the claim checks' and the metric
@@ -74,9 +76,17 @@ SCOPE: dict[str, list[str]] = {
     "control/controllers.py": [_AWAY, "tests/test_engine.py", *_NOT_SLOW],
     "control/saturation.py": ["tests/test_saturation.py", _AWAY],
     "engine/kernel.py": _ENGINE,
-    "model/vessel.py": ["tests/test_vessel.py", _AWAY],
-    "model/disturbances.py": ["tests/test_disturbances.py", _AWAY],
-    "guidance/path.py": ["tests/test_path.py", _AWAY],
+    "model/vessel.py": [
+        "tests/test_vessel.py",
+        _AWAY,
+        f"{_MUST}::test_nominal_symmetry_has_a_rounding_tolerance",
+    ],
+    "model/disturbances.py": [
+        "tests/test_disturbances.py",
+        _AWAY,
+        f"{_MUST}::test_disturbance_arrays_of_another_shape_are_refused",
+    ],
+    "guidance/path.py": ["tests/test_path.py", _AWAY, f"{_MUST}::test_path_start_bounds_in_python"],
     "guidance/formation.py": ["tests/test_path.py", _AWAY],
     "engine/options.py": _OPTIONS,
     "engine/simulation.py": _ENGINE,
@@ -90,7 +100,13 @@ SCOPE: dict[str, list[str]] = {
     "scenario/schema.py": _SCENARIO,
     "scenario/files.py": _SCENARIO,
     "study/sampling.py": ["tests/test_metadata.py", "tests/test_validation.py", *_SWEEP],
-    "study/store.py": ["tests/test_metadata.py", "tests/test_sweep_faults.py", "-k", "not dask"],
+    "study/store.py": [
+        "tests/test_metadata.py",
+        "tests/test_sweep_overwrite_keeps_user_files.py",
+        "tests/test_sweep_faults.py",
+        "-k",
+        "not dask",
+    ],
 }
 
 # Functions of a module outside the core's behaviour (text of messages, progress bars, the
@@ -145,6 +161,24 @@ def _copy_repo(repo: Path, dest: Path) -> None:
         elif src.exists():
             shutil.copy2(src, dest / name)
     shutil.copy2(repo / "pyproject.toml", dest / "pyproject.toml")
+    # A mutant that fails a property needs no minimal example: no shrinking (it took
+    # minutes per killed mutant), the same examples otherwise (the suite's profile).
+    with (dest / "tests" / "conftest.py").open("a", encoding="utf-8") as f:
+        f.write(_NO_SHRINK)
+
+
+_NO_SHRINK = """
+
+# added by benchmarks/mutation.py in its copy only
+from hypothesis import Phase as _Phase
+
+settings.register_profile(
+    "mutation",
+    parent=settings.get_profile("shoal"),
+    phases=[_Phase.explicit, _Phase.reuse, _Phase.generate],
+)
+settings.load_profile("mutation")
+"""
 
 
 def _definition_name(node) -> str | None:

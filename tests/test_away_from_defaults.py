@@ -371,8 +371,9 @@ def test_each_runaway_criterion_trips_on_its_own(what):
     crit = DivergenceCriteria(**{**_LOOSE, **tight})
     res = simulate(run, SimulationOptions(dt=0.01, t_end=1.0, divergence=crit))
     assert res.status.tolist() == [2], what  # runaway
+    assert res.failure.shape == (1, 9)  # t, vessel, eta, nu, status
     f = res.failure[0]
-    assert f[0] == 0.0 and f[1] == 0  # at the start, vessel 1
+    assert f[0] == 0.0 and f[1] == 0 and f[8] == 2  # at the start, vessel 1, runaway
     np.testing.assert_array_equal(f[2:5], eta0)
     np.testing.assert_array_equal(f[5:8], nu0)
     eta = ", ".join(f"{x:.4g}" for x in eta0)

@@ -8,6 +8,7 @@ tested on both sides.
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from shoal.scenario.bundled import bundled_path
@@ -226,3 +227,15 @@ def test_path_start_bounds_in_python():
     for start in ((0.0, 0.0, 1.01 * MAX_TURN), (0.0, 2 * MAX_LENGTH, 0.0), (0.0, 0.0)):
         with pytest.raises(ValueError, match="path start"):
             LeaderPath(start=start, segments=(Line(1.0),))
+
+
+@pytest.mark.parametrize("name", ["g", "d", "sine_amplitude", "sine_omega", "sine_phase"])
+@pytest.mark.parametrize("delta", [(1, 0), (-1, 0), (0, 1), (0, -1)])
+def test_disturbance_arrays_of_another_shape_are_refused(name, delta):
+    from shoal.model.disturbances import N_MONO, N_SINE, DisturbanceModel
+
+    shape = (3, N_MONO) if name in ("g", "d") else (3, N_SINE)
+    bad = (shape[0] + delta[0], shape[1] + delta[1])
+    DisturbanceModel(**{name: np.zeros(shape)})
+    with pytest.raises(ValueError, match=f"DisturbanceModel.{name} must have shape"):
+        DisturbanceModel(**{name: np.zeros(bad)})

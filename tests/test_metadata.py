@@ -165,3 +165,18 @@ def test_sweep_rows_record_their_seed_and_draws(tmp_path, monkeypatch):
     assert (df["run"] == expected_run).all()
     for path in (tmp_path / "out").glob("*.json"):
         strict_json(path)
+
+
+def test_a_sweep_resumes_only_with_its_chunk_size(tmp_path, monkeypatch):
+    from shoal.study.spec import SweepResultsError
+
+    monkeypatch.setenv("HOME", str(tmp_path))
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "s.toml").write_text(SEED_SWEEP, encoding="utf-8")
+    out = tmp_path / "out"
+    first = run_sweep(load_sweep(tmp_path / "s.toml", chunk_size=4), out)
+    assert first.complete and first.runs_run == 16
+    again = run_sweep(load_sweep(tmp_path / "s.toml", chunk_size=4), out)
+    assert again.complete and again.runs_run == 0  # nothing left to do
+    with pytest.raises(SweepResultsError, match="was started with chunk_size 4, not 8"):
+        run_sweep(load_sweep(tmp_path / "s.toml", chunk_size=8), out)
