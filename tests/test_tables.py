@@ -478,3 +478,28 @@ def test_paper_table3_is_as_printed():
     assert PAPER_TABLE3 == PRINTED_TABLE3
     assert list(PAPER_TABLE3) == list(PRINTED_TABLE3)  # the paper's row order
     assert FU2021.schemes == ("SC-ESO", "ESO", "HGO", "none")
+
+
+def test_reference_table_columns_on_chosen_metrics():
+    # SC-ESO lowest on y and |v_e|, ESO lowest on x; values 1 (SC-ESO) .. 4 (none) otherwise
+    rank = {"SC-ESO": 1.0, "ESO": 2.0, "HGO": 3.0, "none": 4.0}
+    rows = []
+    for scheme, r in rank.items():
+        for v in (1, 2, 3):
+            row = {"scheme": scheme, "vessel": v, "diverged": False}
+            for sig in ("x", "y", "psi", "ve"):
+                value = r
+                if sig == "x" and scheme in ("SC-ESO", "ESO"):
+                    value = 3 - r  # ESO 1, SC-ESO 2
+                row[f"iae_{sig}"] = 10 * value
+                row[f"rmse_integral_{sig}"] = value
+            rows.append(row)
+    t3 = reference_table(pd.DataFrame(rows), FU2021)
+    assert t3["SC-ESO best"].tolist() == [not e.startswith("x") for e in t3["error"]]
+    for _, row in t3.iterrows():
+        x = row["error"].startswith("x")
+        assert row["ours order"] == ("ESO < SC-ESO" if x else "SC-ESO < ESO") + " < HGO < none"
+        paper = PRINTED_TABLE3[row["error"], row["method"].split(" ")[0]]
+        assert row["paper SC-ESO"] == paper[0]
+        ours = row["SC-ESO"]
+        assert row["SC-ESO vs paper"] == pytest.approx(ours / paper[0] - 1, rel=1e-12)
