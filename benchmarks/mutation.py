@@ -53,7 +53,8 @@ _AWAY = "tests/test_away_from_defaults.py"
 _MUST = "tests/test_checks_must_fail.py"
 _NOT_SLOW = ["-m", "not slow"]  # test_engine's solve_ivp comparison takes minutes
 _ENGINE = [_AWAY, "tests/test_engine.py", "tests/test_observers.py", *_NOT_SLOW]
-_OPTIONS = [*_ENGINE, "tests/test_checks_must_fail.py::test_file_defaults_are_the_python_defaults"]
+_OPTIONS = [*_ENGINE, f"{_MUST}::test_file_defaults_are_the_python_defaults"]
+_OPTIONS += [f"{_MUST}::test_record_interval_tolerance_holds_where_the_quotient_overflows"]
 _OPTIONS += [
     f"tests/test_validation.py::test_{t}"
     for t in (

@@ -8,6 +8,8 @@ tested on both sides.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -239,3 +241,19 @@ def test_disturbance_arrays_of_another_shape_are_refused(name, delta):
     DisturbanceModel(**{name: np.zeros(shape)})
     with pytest.raises(ValueError, match=f"DisturbanceModel.{name} must have shape"):
         DisturbanceModel(**{name: np.zeros(bad)})
+
+
+def test_record_interval_tolerance_holds_where_the_quotient_overflows():
+    # dt = m 2^-1074 (subnormal): record_interval / dt overflows and is compared exactly.
+    # Within 1e-6 of a whole multiple is a multiple there too; 0.22 off is not.
+    from shoal.engine.options import SimulationOptions
+
+    m, s = 1048573, 1040
+    dt = m * 2.0**-1074
+    near = pow(2, -s, m) * 2.0 ** (s - 1074)  # 1/m (9.5e-7) above a whole multiple of dt
+    far = (pow(2, -s, m) + 2) * 2.0 ** (s - 1074)  # 0.22 off
+    assert math.isinf(near / dt)
+    with pytest.raises(ValueError, match=r"^t_end / dt = .* steps"):
+        SimulationOptions(dt=dt, t_end=1.0, record_interval=near)
+    with pytest.raises(ValueError, match="must be a whole multiple of dt"):
+        SimulationOptions(dt=dt, t_end=1.0, record_interval=far)
