@@ -2,18 +2,17 @@
 
 Each mutant is one small change to one module of the core (an operator swapped,
 a comparison flipped, a number moved by one, a condition negated, a loop
-skipped, ...), made by Cosmic Ray's mutation operators (``pip install
-cosmic-ray``). The tests that cover that module then run against it; the mutant
-is *killed* when they fail (or run past the timeout) and *survives* when they
-pass. The score is killed / (mutants - those judged equivalent).
+skipped, ...), made by Cosmic Ray's mutation operators (``pip install -e
+".[mutation]"``). The tests that cover that module then run against it; the
+mutant is *killed* when they fail (or run past the timeout) and *survives* when
+they pass. The score is killed / (mutants - those judged equivalent).
 
-Why Cosmic Ray and not mutmut: mutmut 3 mutates through "trampolines", plain
-Python functions that pick the mutant at run time; it leaves decorated
-functions alone, and a trampoline cannot run inside a Numba-compiled function
-anyway, so every kernel of the core would go unmutated. Cosmic Ray writes the
-mutant into the source file, so Numba compiles the mutant itself
-(``shoal.engine.jit`` names the kernel cache by a hash of the kernel modules'
-sources, so a mutant in one of them is compiled afresh: about 15-25 s).
+Why Cosmic Ray: it writes each mutant into the source file, so Numba compiles
+the mutant itself, inside the kernels too (``shoal.engine.jit`` names the
+kernel cache by a hash of the kernel modules' sources, and this script drops
+the compiled code of the mutated module and of the modules that import it).
+mutmut 3 instead routes calls through Python "trampolines" that pick the mutant
+at run time; compiled kernels call each other directly, so it was not tried.
 
 Safety: the mutants are written into a copy of the repository in a temporary
 folder (``$TMPDIR/shoal-mutation-*/work``), never into the working tree, and that
