@@ -8,9 +8,9 @@ mutant is *killed* when they fail (or run past the timeout) and *survives* when
 they pass. The score is killed / (mutants - those judged equivalent).
 
 Why Cosmic Ray: it writes each mutant into the source file, so Numba compiles
-the mutant itself, inside the kernels too (``shoal.engine.jit`` names the
-kernel cache by a hash of the kernel modules' sources, and this script drops
-the compiled code of the mutated module and of the modules that import it).
+the mutant itself, inside the kernels too (this script keeps one Numba cache,
+``NUMBA_CACHE_DIR``, and drops from it the compiled code of the mutated module
+and of the kernel modules that import from it, which Numba would load stale).
 mutmut 3 instead routes calls through Python "trampolines" that pick the mutant
 at run time; compiled kernels call each other directly, so it was not tried.
 
