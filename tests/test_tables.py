@@ -409,3 +409,97 @@ def test_claims_print_scheme_names_as_text():
         cli._print_claims([Check(f"Formation ({name}; pass: 75 +- 10 s)", "[bold]x", False)])
     text = cap.get()
     assert "[/red]" in text and "[bold]x" in text and "FAIL" in text
+
+
+def test_claims_of_a_diverged_main_scheme_fail_or_are_na():
+    res = _results(diverged={"SC-ESO": "run 0 (SC-ESO) diverged at t = 3.00 s"})
+    checks = claim_checks(res)
+    by_start = {c.claim.split(" ")[0] + " " + c.claim.split(" ")[1]: c for c in checks}
+    assert by_start["Formation is"].passed is False
+    assert by_start["The SC"].passed is False
+    assert by_start["The estimation"].passed is None
+    for c in (by_start["Formation is"], by_start["The SC"], by_start["The estimation"]):
+        assert c.measured == "SC-ESO: diverged or absent"
+    assert by_start["Every run"].passed is False
+
+
+def test_claims_without_table3_or_the_none_scheme_are_na():
+    res = _results()
+    res.table3 = None
+    c = _check(res, "SC-ESO lowest")
+    assert c.passed is None and "did not run" in c.measured
+    res = _results()
+    res.metrics = res.metrics[res.metrics["scheme"] != "none"]
+    c = _check(res, "Without observer")
+    assert c.passed is None and "no 'none' scheme" in c.measured
+
+
+def test_claim_texts_state_what_was_measured():
+    c = _check(_results(), "Formation")
+    assert c.measured == "last time outside: 80 s / 80 s / 80 s"
+    never = _check(_results({("SC-ESO", 2): {"time_to_formation": float("nan")}}), "Formation")
+    assert never.measured == "last time outside: 80 s / - s / 80 s (a vessel never formed)"
+    est = _check(_results(), "The estimation error")
+    assert "under 0.02 N after the transient" in est.claim and "t > 100 s" in est.claim
+    assert est.measured == "time under: 60% / 60% / 60%; mean error 0.01 / 0.01 / 0.01 N"
+    near = _check(_results(), "Without observer")
+    assert near.measured == "least distance 1 m"
+    force = _check(_results(), "The SC function")
+    assert force.measured == "peak |tau_c| u/v/r: 9/9.9/4 against limits 10/10/5"
+
+
+# The paper's Table 3 as printed (Fu et al. 2021), transcribed once more: the reference
+# numbers that every comparison and claim check uses must not change.
+PRINTED_TABLE3 = {
+    ("y_e1", "IAE"): (43.5229, 46.8453, 51.0188, 62.3349),
+    ("y_e1", "RMSE"): (5.8023, 6.2423, 6.7945, 8.2916),
+    ("y_e2", "IAE"): (68.7059, 71.9392, 77.3223, 149.6374),
+    ("y_e2", "RMSE"): (9.1452, 9.573, 10.2854, 19.8503),
+    ("y_e3", "IAE"): (70.3077, 72.588, 74.1627, 123.3579),
+    ("y_e3", "RMSE"): (9.358, 9.6589, 9.8679, 16.3768),
+    ("x_e1", "IAE"): (724.661, 788.2075, 789.1343, 864.3512),
+    ("x_e1", "RMSE"): (95.979, 104.3932, 104.5158, 114.4674),
+    ("x_e2", "IAE"): (905.6605, 1071.9, 1072.9, 1105.4),
+    ("x_e2", "RMSE"): (119.9877, 141.9806, 142.1105, 146.4097),
+    ("x_e3", "IAE"): (1356.0, 1375.1, 1385.9, 2624.7),
+    ("x_e3", "RMSE"): (179.6202, 182.153, 183.576, 347.4835),
+    ("|v_e1|", "IAE"): (25.3042, 26.5956, 30.2307, 36.2265),
+    ("|v_e1|", "RMSE"): (3.3568, 3.5276, 4.0084, 4.8015),
+    ("|v_e2|", "IAE"): (55.9452, 56.5582, 58.0371, 118.0017),
+    ("|v_e2|", "RMSE"): (7.9342, 8.0152, 8.2104, 16.1418),
+    ("|v_e3|", "IAE"): (61.5521, 59.3313, 64.5834, 80.7873),
+    ("|v_e3|", "RMSE"): (8.6783, 8.3844, 9.0763, 11.2202),
+}
+
+
+def test_paper_table3_is_as_printed():
+    from shoal.report.metrics import FU2021, PAPER_TABLE3
+
+    assert PAPER_TABLE3 == PRINTED_TABLE3
+    assert list(PAPER_TABLE3) == list(PRINTED_TABLE3)  # the paper's row order
+    assert FU2021.schemes == ("SC-ESO", "ESO", "HGO", "none")
+
+
+def test_reference_table_columns_on_chosen_metrics():
+    # SC-ESO lowest on y and |v_e|, ESO lowest on x; values 1 (SC-ESO) .. 4 (none) otherwise
+    rank = {"SC-ESO": 1.0, "ESO": 2.0, "HGO": 3.0, "none": 4.0}
+    rows = []
+    for scheme, r in rank.items():
+        for v in (1, 2, 3):
+            row = {"scheme": scheme, "vessel": v, "diverged": False}
+            for sig in ("x", "y", "psi", "ve"):
+                value = r
+                if sig == "x" and scheme in ("SC-ESO", "ESO"):
+                    value = 3 - r  # ESO 1, SC-ESO 2
+                row[f"iae_{sig}"] = 10 * value
+                row[f"rmse_integral_{sig}"] = value
+            rows.append(row)
+    t3 = reference_table(pd.DataFrame(rows), FU2021)
+    assert t3["SC-ESO best"].tolist() == [not e.startswith("x") for e in t3["error"]]
+    for _, row in t3.iterrows():
+        x = row["error"].startswith("x")
+        assert row["ours order"] == ("ESO < SC-ESO" if x else "SC-ESO < ESO") + " < HGO < none"
+        paper = PRINTED_TABLE3[row["error"], row["method"].split(" ")[0]]
+        assert row["paper SC-ESO"] == paper[0]
+        ours = row["SC-ESO"]
+        assert row["SC-ESO vs paper"] == pytest.approx(ours / paper[0] - 1, rel=1e-12)
