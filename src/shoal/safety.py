@@ -11,7 +11,8 @@ Kinds of folder:
 * ``"results"``: a ``shoal run`` results folder;
 * ``"sweep"``: a ``shoal sweep`` results folder;
 * ``"figures"``: a folder of figures (``shoal plot``);
-* ``"animation"``: a folder ``shoal animate --output`` created.
+* ``"animation"``: a folder ``shoal animate --output`` created;
+* ``"tune"``, ``"tune-outputs"``: a ``shoal tune`` results folder and its ``outputs/``.
 
 A folder of one kind is never replaced by a command writing another.
 
@@ -71,13 +72,15 @@ MARKER = ".shoal-folder.json"
 
 _MARKER_TMP = ".tmp-"  # MARKER + this + pid-random: a marker being written
 
-KINDS = ("results", "sweep", "figures", "animation", "summary")
+KINDS = ("results", "sweep", "figures", "animation", "summary", "tune", "tune-outputs")
 _KIND_TEXT = {
     "results": "`shoal run` results",
     "sweep": "`shoal sweep` results",
     "figures": "`shoal plot` figures",
     "animation": "`shoal animate` output",
     "summary": "`shoal summarize` output",
+    "tune": "`shoal tune` results",
+    "tune-outputs": "`shoal tune` outputs",
 }
 
 # Pseudo-filesystems: writing results there is never what the user meant.

@@ -731,6 +731,7 @@ def _print_readings(scenario, chosen: str, options) -> None:
 
 
 __import__("shoal.cli.sweep", fromlist=["register"]).register(app)  # sweep, summarize (issue 4)
+__import__("shoal.cli.tune", fromlist=["register"]).register(app)  # tune (issue 12)
 
 
 if __name__ == "__main__":  # pragma: no cover
