@@ -180,10 +180,16 @@ class Score:
 _BIG = 1e300  # a violation by an infinite statistic, as a number Optuna can compare
 
 
-def score(tune, df) -> Score:
-    """The objectives and constraints of ``tune`` over the per-draw metrics ``df``."""
+def score(tune, df, params: Mapping[str, Any] | None = None) -> Score:
+    """The objectives and constraints of ``tune`` over the per-draw metrics ``df`` (and the
+    tuned values ``params``, by label, for an objective on a tuned value)."""
     values = []
     for o in tune.spec.objectives:
+        if o.parameter is not None:
+            if params is None:
+                raise ValueError(f"the objective on {o.parameter} needs the tuned values")
+            values.append(float(params[o.parameter]))
+            continue
         worst = math.inf if o.direction == "minimize" else -math.inf
         x = draw_values(df, o.metric, o.vessels, worst)
         values.append(_statistic(x, o.statistic, o.quantile))

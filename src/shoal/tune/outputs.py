@@ -45,7 +45,8 @@ class TunedResult:
             where the scenario has no one value there.
         baseline_train, baseline_held_out: their Scores (None without a baseline).
         feasible: whether the best trials met every constraint on the training draws.
-        importances: per objective, parameter -> importance (fANOVA), or a note why none.
+        importances: per objective, parameter -> importance (Optuna's PED-ANOVA), or a note
+            why none.
     """
 
     best: list = field(default_factory=list)
@@ -114,7 +115,7 @@ def _spread(items: list, k: int) -> list:
 
 
 def _score_of(tune, params: dict, which: str, threads=None) -> Score:
-    return score(tune, evaluate(trial_task(tune, params, which, threads)))
+    return score(tune, evaluate(trial_task(tune, params, which, threads)), params)
 
 
 def _importances(study, tune) -> list:
@@ -132,10 +133,11 @@ def _importances(study, tune) -> list:
         try:
             imp = optuna.importance.get_param_importances(
                 study,
-                evaluator=optuna.importance.FanovaImportanceEvaluator(seed=tune.seed % 2**32),
+                # PED-ANOVA: needs no scikit-learn (fANOVA does), and draws nothing at random
+                evaluator=optuna.importance.PedAnovaImportanceEvaluator(),
                 target=lambda t, j=j: t.values[j] if math.isfinite(t.values[j]) else None,
             )
-        except (ValueError, RuntimeError, TypeError) as exc:
+        except (ValueError, RuntimeError, TypeError, ImportError) as exc:
             out.append(f"not computed: {exc}")
             continue
         out.append({k: float(v) for k, v in imp.items()})
@@ -300,7 +302,7 @@ def _figures(tune, df, res: TunedResult, folder: Path) -> list[str]:
                             [imp.get(k, 0.0) for k in labels], height=0.8 / max(1, n_obj),
                             label=mathtext_safe(tune.spec.objectives[j].short()))  # fmt: skip
             ax.set_yticks(np.arange(len(labels)), [mathtext_safe(k) for k in labels])
-            ax.set_xlabel("importance (fANOVA)")
+            ax.set_xlabel("importance (PED-ANOVA)")
             ax.legend(fontsize=8)
             fig.tight_layout()
             fig.savefig(folder / "importances.png", dpi=110)

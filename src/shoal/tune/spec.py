@@ -141,7 +141,9 @@ class TunedParameter(_Model):
     @model_validator(mode="after")
     def _check(self) -> TunedParameter:
         if self.choices is not None:
-            extra = [k for k in ("low", "high", "step", "grid_points") if getattr(self, k)]
+            extra = [
+                k for k in ("low", "high", "step", "grid_points") if getattr(self, k) is not None
+            ]
             extra += [k for k in ("log", "integer") if getattr(self, k)]
             if extra:
                 raise ValueError(f"choices = [...] takes no {', '.join(extra)}")
@@ -185,9 +187,10 @@ class TunedParameter(_Model):
         if self.choices is not None:
             return list(self.choices)
         n = self.grid_points or 5
-        if self.step is not None:
-            count = int(math.floor((self.high - self.low) / self.step + 1e-9)) + 1
-            values = [self.low + i * self.step for i in range(count)]
+        if self.step is not None:  # the lattice of Optuna's distribution (its high rounded down)
+            high = self.distribution().high
+            count = int(round((high - self.low) / self.step)) + 1
+            values = [min(self.low + i * self.step, high) for i in range(count)]
         elif self.log:
             values = list(np.geomspace(self.low, self.high, n))
         else:
@@ -213,7 +216,7 @@ _STATISTICS = Literal["mean", "median", "max", "min", "quantile", "std"]
 
 
 class _MetricSpec(_Model):
-    metric: Annotated[str, Field(min_length=1, max_length=80)]
+    metric: Annotated[str, Field(min_length=1, max_length=80)] | None = None
     vessels: _VESSELS = "max"
     statistic: _STATISTICS = "mean"
     quantile: Annotated[float, Field(strict=False, ge=0, le=1)] | None = None
@@ -228,18 +231,38 @@ class _MetricSpec(_Model):
 
     @property
     def label(self) -> str:
+        if getattr(self, "parameter", None) is not None:
+            return f"the tuned value {self.parameter}"
         stat = f"p{100 * self.quantile:g}" if self.statistic == "quantile" else self.statistic
         return f"{stat} over draws of {self.vessels} over vessels of {self.metric}"
 
     def short(self) -> str:
+        if getattr(self, "parameter", None) is not None:
+            return str(self.parameter)
         stat = f"p{100 * self.quantile:g}" if self.statistic == "quantile" else self.statistic
         return f"{stat}({self.vessels} {self.metric})"
 
 
 class ObjectiveSpec(_MetricSpec):
-    """An objective: a statistic over the draws of a per-draw value of a metric."""
+    """An objective: a statistic over the draws of a per-draw value of a metric, or a tuned
+    value itself (``parameter = NAME``: e.g. the least bandwidth that meets the constraints).
+    """
 
+    parameter: Annotated[str, Field(min_length=1, max_length=300)] | None = None
     direction: Literal["minimize", "maximize"] = "minimize"
+
+    @model_validator(mode="after")
+    def _metric_or_parameter(self):
+        if (self.metric is None) == (self.parameter is None):
+            raise ValueError(
+                "expected metric = NAME (a column of the metrics) or parameter = NAME (a tuned "
+                "value), not both or neither"
+            )
+        if self.parameter is not None and (
+            self.statistic != "mean" or self.vessels != "max" or self.quantile is not None
+        ):
+            raise ValueError("an objective on a tuned value takes no vessels, statistic, quantile")
+        return self
 
 
 class ConstraintSpec(_MetricSpec):
@@ -250,6 +273,8 @@ class ConstraintSpec(_MetricSpec):
 
     @model_validator(mode="after")
     def _check_bounds(self):
+        if self.metric is None:
+            raise ValueError("a constraint needs metric = NAME (a column of the metrics)")
         if self.max is None and self.min is None:
             raise ValueError("a constraint needs max = X and/or min = Y")
         if self.max is not None and self.min is not None and not self.min <= self.max:
@@ -588,6 +613,13 @@ def load_tune(path: str | Path, *, text: str | None = None, trials: int | None =
     used = []
     for kind, items in (("objectives", spec.objectives), ("constraints", spec.constraints)):
         for j, m in enumerate(items):
+            if getattr(m, "parameter", None) is not None:
+                if m.parameter not in labels:
+                    problems.append(
+                        (f"{kind}.{j + 1}.parameter", f"{_q(m.parameter)} is not a tuned value; "
+                         f"expected one of: {', '.join(labels)}")
+                    )  # fmt: skip
+                continue
             if m.metric not in available:
                 import difflib
 
@@ -599,7 +631,7 @@ def load_tune(path: str | Path, *, text: str | None = None, trials: int | None =
                 )  # fmt: skip
             elif m.metric not in used:
                 used.append(m.metric)
-    keys = [(o.metric, o.vessels, o.statistic, o.quantile) for o in spec.objectives]
+    keys = [(o.metric, o.parameter, o.vessels, o.statistic, o.quantile) for o in spec.objectives]
     for j, k in enumerate(keys):
         if keys.index(k) != j:
             problems.append((f"objectives.{j + 1}", f"the same as objectives.{keys.index(k) + 1}"))
@@ -636,8 +668,11 @@ def _fingerprint_parts(tune: Tune) -> dict[str, str]:
     def sha(text: str | bytes) -> str:
         return hashlib.sha256(text.encode() if isinstance(text, str) else text).hexdigest()
 
-    spec = tune.spec.model_dump(
-        mode="json", by_alias=True, exclude={"name", "description", "trials", "held_out"}
+    spec = tune.spec.model_dump(  # unset optional keys left out: a new key keeps old folders
+        mode="json",
+        by_alias=True,
+        exclude_none=True,
+        exclude={"name", "description", "trials", "held_out"},
     )
     scenario = describe_scenario(resolve_data(tune.sweep.base, tune.sweep.scenario_source))
     draws = np.ascontiguousarray(tune.draws("train"), dtype="<f8").tobytes()

@@ -114,7 +114,9 @@ def make_sampler(tune, seed: int):
     import optuna
 
     spec = tune.spec
-    cons = _constraints if spec.constraints else None
+    # Optuna 5 reads constraints set on the trial (Trial.set_constraint, see _tell); older
+    # versions through the sampler's constraints_func
+    cons = _constraints if spec.constraints and not _TRIAL_CONSTRAINTS() else None
     if spec.sampler == "tpe":
         kw = {} if spec.startup_trials is None else {"n_startup_trials": spec.startup_trials}
         return optuna.samplers.TPESampler(seed=seed, constraints_func=cons, **kw)
@@ -150,6 +152,12 @@ def _GridSampler(space, seed):  # noqa: N802 (a class made on first use: optuna 
 
 
 _GRID = None
+
+
+def _TRIAL_CONSTRAINTS() -> bool:  # noqa: N802
+    import optuna
+
+    return hasattr(optuna.trial.Trial, "set_constraint")
 
 
 def _sampler_seed(seed: int, index: int) -> int:
@@ -344,12 +352,15 @@ def _ask(study, tune, me: dict):
     return trial
 
 
-def _tell(study, trial, sc: Score) -> None:
+def _tell(study, tune, trial, sc: Score) -> None:
     import optuna
 
     trial.set_user_attr(_SCORE, sc.as_dict())
     trial.set_user_attr(_CONSTRAINTS, list(sc.violations))
     trial.set_user_attr("feasible", sc.feasible)
+    if tune.spec.constraints and _TRIAL_CONSTRAINTS():
+        for j, v in enumerate(sc.violations):
+            trial.set_constraint(f"c{j + 1}", v)
     study.tell(trial, list(sc.values), state=optuna.trial.TrialState.COMPLETE)
 
 
@@ -418,7 +429,7 @@ def run_tune(
     t0 = time.perf_counter()
 
     def finished(trial, sc: Score) -> None:
-        _tell(study, trial, sc)
+        _tell(study, tune, trial, sc)
         outcome.run += 1
         if on_trial is not None:
             on_trial(trial.number, dict(trial.params), sc, _counts(study)[0], outcome.trials)
@@ -454,7 +465,7 @@ def _run_local(study, tune, me, outcome, finished, engine_threads) -> None:
         trial = _ask(study, tune, me)
         try:
             df = evaluate(trial_task(tune, trial.params, "train", engine_threads))
-            finished(trial, score(tune, df))
+            finished(trial, score(tune, df, trial.params))
         except BaseException as exc:
             _interrupted(study, tune, [trial], f"{type(exc).__name__} in this process")
             raise
@@ -536,7 +547,7 @@ def _run_dask(study, tune, me, outcome, finished, *, scheduler, workers, engine_
                     trial = pending.pop(fut)
                     df = fut.result()  # a trial's own error is raised here
                     fut.release()
-                    finished(trial, score(tune, df))
+                    finished(trial, score(tune, df, trial.params))
         except (OSError, concurrent.futures.CancelledError) as exc:
             raise SweepClusterError(
                 f"lost the connection to the Dask scheduler at {where} ({type(exc).__name__}: "
