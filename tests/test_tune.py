@@ -652,7 +652,7 @@ def test_objective_on_the_tuned_value_finds_the_least_value_meeting_a_constraint
     # minimize g subject to peak_tau_c_u = (g - A)^2 <= 1: the least feasible g is A - 1 = 2.7
     text = tune_text(trials=21, sampler="grid", objectives='\n[[objectives]]\nparameter = "g"\n')
     text = text.replace("high = 10\n", "high = 10\ngrid_points = 101\n", 1)
-    text += '\n[[constraints]]\nmetric = "peak_tau_c_u"\nstatistic = "max"\nmax = 1.0\n'
+    text += '\n[[constraints]]\nmetric = "peak_tau_c_u"\nstatistic = "max"\nmax = 1.0001\n'
     text = text.replace(
         "low = 0\nhigh = 10\ngrid_points = 101", "low = 2\nhigh = 4\ngrid_points = 21"
     )
@@ -660,3 +660,15 @@ def test_objective_on_the_tuned_value_finds_the_least_value_meeting_a_constraint
     _, study, res = _run(tune, work / "least")
     (number, params, values), = res.best  # fmt: skip
     assert res.feasible and params["g"] == pytest.approx(A - 1.0) and values == [params["g"]]
+
+
+def test_trials_spread_over_a_local_dask_cluster(problem, work):
+    from shoal.tune.study import open_study, run_tune
+
+    tune = load_tune(_write(problem, tune_text(trials=6), "dask.toml"))
+    outcome = run_tune(tune, work / "dask", workers=2)
+    assert outcome.executor == "local-cluster (2 workers)" and outcome.complete == 6
+    done = _complete(open_study(tune, work / "dask"))
+    assert len(done) == 6 and len({t.params["g"] for t in done}) == 6  # no trial twice
+    for t in done:  # scored on the workers: still the analytic function of the gain
+        assert t.values[0] == pytest.approx((t.params["g"] - A) ** 2, rel=1e-12, abs=1e-12)

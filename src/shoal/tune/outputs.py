@@ -56,6 +56,7 @@ class TunedResult:
     baseline_held_out: Score | None = None
     feasible: bool = True
     importances: list = field(default_factory=list)
+    train_scores: dict = field(default_factory=dict)  # trial number -> Score on the tuned draws
 
 
 def _complete(study):
@@ -149,6 +150,11 @@ def summarize_tune(study, tune, *, threads=None, held_out: bool = True) -> Tuned
     best, feasible = best_trials(study, tune)
     res = TunedResult(feasible=feasible)
     res.best = [(t.number, dict(t.params), list(t.values)) for t in best]
+    for t in best:
+        sc = t.user_attrs.get("shoal.score")
+        if isinstance(sc, dict):
+            res.train_scores[t.number] = Score(**{k: tuple(v) if isinstance(v, list) else v
+                                                  for k, v in sc.items()})  # fmt: skip
     res.importances = _importances(study, tune)
     if held_out and tune.held_out:
         for number, params, _ in _spread(res.best, MAX_FRONT_HELD_OUT):
@@ -350,6 +356,18 @@ def write_outputs(study, tune, folder: str | Path, res: TunedResult) -> Path:
     return out
 
 
+def _constraint_text(tune, sc: Score) -> str:
+    parts = []
+    for c, v in zip(tune.spec.constraints, sc.constraints, strict=True):
+        bounds = " and ".join(
+            b for b in (f"<= {c.max:g}" if c.max is not None else "",
+                        f">= {c.min:g}" if c.min is not None else "") if b
+        )  # fmt: skip
+        ok = (c.max is None or v <= c.max) and (c.min is None or v >= c.min)
+        parts.append(f"{c.short()} = {v:.4g} ({bounds}: {'met' if ok else 'NOT met'})")
+    return "; ".join(parts)
+
+
 def result_lines(tune, res: TunedResult) -> list[str]:
     """The result as lines of text (for the terminal)."""
     lines = []
@@ -362,6 +380,8 @@ def result_lines(tune, res: TunedResult) -> list[str]:
         shown = ", ".join(f"{k} = {_num(v)}" for k, v in params.items())
         lines.append(f"trial {number}: {shown}")
         lines.append(f"  tuned draws ({tune.spec.samples}): {objective_text(tune, values)}")
+        if tune.spec.constraints and number in res.train_scores:
+            lines.append(f"  {_constraint_text(tune, res.train_scores[number])}")
         if number in held:
             h = held[number]
             lines.append(
@@ -377,6 +397,8 @@ def result_lines(tune, res: TunedResult) -> list[str]:
         b = res.baseline_train
         lines.append(f"  tuned draws ({b.draws}): {objective_text(tune, b.values)}; lost in "
                      f"{100 * b.lost_rate:.1f}% of draws")  # fmt: skip
+        if tune.spec.constraints:
+            lines.append(f"  {_constraint_text(tune, b)}")
         if res.baseline_held_out is not None:
             h = res.baseline_held_out
             lines.append(
