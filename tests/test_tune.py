@@ -558,7 +558,7 @@ def _db_trials(out: Path) -> list[tuple]:
 def test_sigkill_at_a_random_moment_loses_and_repeats_no_trial(problem, work):
     from optuna.trial import TrialState
 
-    budget = 10
+    budget = 9
     path = _write(problem, tune_text(trials=budget), "kill.toml")
     tune = load_tune(path)
     reference = work / "reference"
@@ -573,10 +573,17 @@ def test_sigkill_at_a_random_moment_loses_and_repeats_no_trial(problem, work):
     out = work / "killed"
     cmd = [sys.executable, "-m", "shoal", "tune", str(path), "--output", str(out), "--no-held-out"]
     kills = 0
-    for _ in range(2):
-        target = rng.randint(1, budget - 2)  # kill once this many trials are complete
-        proc = subprocess.Popen(cmd, cwd=work, env=_env(work.parent / "home"),
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    for sig in (signal.SIGKILL, signal.SIGINT):
+        # interrupt once this process has completed 1 to 3 trials (after its start-up)
+        target = sum(s == "COMPLETE" for _, s in _db_trials(out)) + rng.randint(1, 3)
+        proc = subprocess.Popen(
+            cmd,
+            cwd=work,
+            env=_env(work.parent / "home"),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
         deadline = time.monotonic() + 240
         while proc.poll() is None and time.monotonic() < deadline:
             n_done = sum(s == "COMPLETE" for _, s in _db_trials(out))
@@ -585,9 +592,14 @@ def test_sigkill_at_a_random_moment_loses_and_repeats_no_trial(problem, work):
                 break
             time.sleep(0.02)
         if proc.poll() is None:
-            os.kill(proc.pid, signal.SIGKILL)
+            os.kill(proc.pid, sig)
             kills += 1
-        proc.wait(timeout=60)
+        text = proc.communicate(timeout=120)[0]
+        if sig == signal.SIGINT and kills == 2:
+            # Ctrl-C: exit 130 and the trial in progress put back at once (none left running)
+            assert proc.returncode == 130, text
+            assert "interrupted" in text, text
+            assert all(s != "RUNNING" for _, s in _db_trials(out)), (_db_trials(out), text)
     assert kills, f"the run ended before any kill {seed_note}"
     before = {n: s for n, s in _db_trials(out)}
     done = subprocess.run(cmd, cwd=work, env=_env(work.parent / "home"), capture_output=True,
@@ -672,3 +684,31 @@ def test_trials_spread_over_a_local_dask_cluster(problem, work):
     assert len(done) == 6 and len({t.params["g"] for t in done}) == 6  # no trial twice
     for t in done:  # scored on the workers: still the analytic function of the gain
         assert t.values[0] == pytest.approx((t.params["g"] - A) ** 2, rel=1e-12, abs=1e-12)
+
+
+def test_two_processes_share_one_study(problem, work):
+    from optuna.trial import TrialState
+
+    from shoal.tune.study import open_study
+
+    path = _write(problem, tune_text(trials=8), "shared.toml")
+    out = work / "shared"
+    cmd = [sys.executable, "-m", "shoal", "tune", str(path), "--output", str(out), "--no-held-out"]
+    env = _env(work.parent / "home")
+    procs = [
+        subprocess.Popen(cmd, cwd=work, env=env, stdout=subprocess.PIPE,
+                         stderr=subprocess.STDOUT, text=True)
+        for _ in range(2)
+    ]  # fmt: skip
+    texts = [p.communicate(timeout=300)[0] for p in procs]
+    for p, text in zip(procs, texts, strict=True):
+        # both end well (one of them may find the outputs folder busy while the other writes)
+        assert p.returncode == 0 or "in use by another shoal process" in text, text
+    trials = open_study(load_tune(path), out).get_trials()
+    done = [t for t in trials if t.state == TrialState.COMPLETE]
+    assert len(done) == 8 and len(trials) == 8, [(t.number, t.state) for t in trials]
+    assert len({t.params["g"] for t in done}) == 8  # no trial asked twice
+    ran = [
+        sum(line.startswith("trial ") and "->" in line for line in t.splitlines()) for t in texts
+    ]
+    assert sum(ran) == 8, texts

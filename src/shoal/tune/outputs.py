@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -122,22 +123,26 @@ def _score_of(tune, params: dict, which: str, threads=None) -> Score:
 def _importances(study, tune) -> list:
     import optuna
 
-    done = [t for t in _complete(study) if all(math.isfinite(v) for v in t.values)]
+    done = _complete(study)
     out = []
     for j in range(len(tune.directions)):
         if len(tune.labels) == 1:
             out.append({tune.labels[0]: 1.0})
             continue
         if len(done) < 2:
-            out.append(f"needs at least 2 complete trials with finite values; has {len(done)}")
+            out.append(f"needs at least 2 complete trials; has {len(done)}")
             continue
+        sign = 1.0 if tune.directions[j] == "minimize" else -1.0  # PED-ANOVA: lower is better
         try:
-            imp = optuna.importance.get_param_importances(
-                study,
-                # PED-ANOVA: needs no scikit-learn (fANOVA does), and draws nothing at random
-                evaluator=optuna.importance.PedAnovaImportanceEvaluator(),
-                target=lambda t, j=j: t.values[j] if math.isfinite(t.values[j]) else None,
-            )
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # its note that lower targets are better
+                imp = optuna.importance.get_param_importances(
+                    study,
+                    # PED-ANOVA: needs no scikit-learn (fANOVA does), draws nothing at random
+                    evaluator=optuna.importance.PedAnovaImportanceEvaluator(),
+                    # PED-ANOVA ranks the trials: an infinite value (a diverged draw) ranks last
+                    target=lambda t, j=j, sign=sign: min(max(sign * t.values[j], -1e300), 1e300),
+                )
         except (ValueError, RuntimeError, TypeError, ImportError) as exc:
             out.append(f"not computed: {exc}")
             continue

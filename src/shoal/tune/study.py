@@ -53,6 +53,7 @@ _CLIENT = "shoal.client"
 _REQUEUE = "shoal.requeue_of"
 _FAILED = "shoal.failed"
 _SCORE = "shoal.score"
+_LOCK = ".tune.lock"  # a transient name (shoal.safety): never taken for the user's file
 _CONSTRAINTS = "constraints"
 _FOREIGN_STALE_S = 24 * 3600.0  # a RUNNING trial of another host counts as lost after this
 
@@ -186,10 +187,8 @@ def open_study(tune, folder: str | Path, *, create: bool = True):
         TuneResultsError: the folder may not be written, or holds another tune (naming what
             differs), or is not a tune's folder.
     """
-    import optuna
 
     from shoal.safety import OutputTargetError, check_output_target, read_marker, write_marker
-    from shoal.tune.spec import FINGERPRINT_TEXT
 
     _quiet_optuna()
     folder = Path(folder)
@@ -200,8 +199,17 @@ def open_study(tune, folder: str | Path, *, create: bool = True):
     if not create and not (folder / DATABASE).is_file():
         raise TuneResultsError(f"{folder}: no {DATABASE}; not a shoal tune folder yet")
     folder.mkdir(parents=True, exist_ok=True)
-    if read_marker(folder) is None:
+    if read_marker(folder) is None:  # before the lock file: never a folder without a marker
         write_marker(folder, "tune", "shoal tune")
+    with _study_lock(folder):  # two processes starting at once: one creates, one loads
+        return _open_locked(tune, folder)
+
+
+def _open_locked(tune, folder: Path):
+    import optuna
+
+    from shoal.tune.spec import FINGERPRINT_TEXT
+
     try:
         storage = _storage(folder)
         names = [s.study_name for s in storage.get_all_studies()]
@@ -238,7 +246,7 @@ def open_study(tune, folder: str | Path, *, create: bool = True):
         raise TuneResultsError(
             f"{folder}: holds the trials of another tune (differs in {', '.join(what)}); "
             "shoal never mixes two tunes' trials: choose another folder with --output, or "
-            "give the same tune file (the budget, name and held-out draws may change)"
+            "give the same tune file (its budget, description and held-out draws may change)"
         )
     if [d.name.lower() for d in study.directions] != tune.directions:  # pragma: no cover
         raise TuneResultsError(f"{folder}: the study's directions differ from the tune file's")
@@ -271,6 +279,23 @@ def _write_manifest(tune, folder: Path) -> None:
         tmp.write_text(text + "\n", encoding="utf-8")
 
 
+@contextlib.contextmanager
+def _study_lock(folder: Path | None):
+    """An exclusive lock (waited for) around the steps that must not interleave between two
+    processes on one folder: recovering stale trials, and asking a trial with its owner."""
+    if folder is None:
+        yield
+        return
+    import fcntl
+
+    fd = os.open(folder / _LOCK, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing releases the lock
+
+
 def _client_record() -> dict:
     return {"host": socket.gethostname(), "pid": os.getpid(), "token": uuid.uuid4().hex[:12]}
 
@@ -293,14 +318,22 @@ def _is_stale(frozen, me: dict) -> str | None:
     return None
 
 
-def recover_trials(study, tune, me: dict | None = None) -> list[tuple[int, str]]:
+def recover_trials(
+    study, tune, me: dict | None = None, folder: Path | None = None
+) -> list[tuple[int, str]]:
     """Put back every RUNNING trial whose process is gone: a WAITING copy with the same
     values first, then the trial itself marked FAIL with the reason. Returns
     ``(trial number, reason)``. A kill between the two steps is safe: a trial whose copy
     is already queued is only marked failed."""
-    from optuna.trial import TrialState
 
     me = me or _client_record()
+    with _study_lock(folder):
+        return _recover(study, tune, me)
+
+
+def _recover(study, tune, me: dict) -> list[tuple[int, str]]:
+    from optuna.trial import TrialState
+
     out = []
     trials = study.get_trials(deepcopy=False)
     queued = {t.user_attrs.get(_REQUEUE) for t in trials if t.state == TrialState.WAITING}
@@ -343,12 +376,21 @@ def _counts(study) -> tuple[int, int, int]:
     return c, r, w
 
 
-def _ask(study, tune, me: dict):
-    """A new trial, from a sampler seeded by the trials complete or running now."""
-    c, r, _ = _counts(study)
-    study.sampler = make_sampler(tune, _sampler_seed(tune.seed, c + r))
-    trial = study.ask(fixed_distributions=_distributions(tune))
-    trial.set_user_attr(_CLIENT, me)
+def _ask(study, tune, me: dict, folder: Path | None = None, budget: int | None = None):
+    """A new trial, from a sampler seeded by the trials complete or running now; None when
+    those reach ``budget`` (checked under the lock: two processes never overshoot it).
+
+    Asked whole (values and owner) or not at all: signals wait, and so do other processes.
+    """
+    from shoal.safety import deferred_signals
+
+    with deferred_signals(), _study_lock(folder):
+        c, r, _ = _counts(study)
+        if budget is not None and c + r >= budget:
+            return None
+        study.sampler = make_sampler(tune, _sampler_seed(tune.seed, c + r))
+        trial = study.ask(fixed_distributions=_distributions(tune))
+        trial.set_user_attr(_CLIENT, me)
     return trial
 
 
@@ -414,7 +456,7 @@ def run_tune(
         raise ValueError("give one of scheduler or workers")
     study = open_study(tune, folder)
     me = _client_record()
-    recovered = recover_trials(study, tune, me)
+    recovered = recover_trials(study, tune, me, folder)
     for number, why in recovered:
         tell_user(f"trial {number} was interrupted ({why}): put back in the queue")
     before = _counts(study)[0]
@@ -429,7 +471,10 @@ def run_tune(
     t0 = time.perf_counter()
 
     def finished(trial, sc: Score) -> None:
-        _tell(study, tune, trial, sc)
+        from shoal.safety import deferred_signals
+
+        with deferred_signals():  # a trial is told whole: Ctrl-C waits for the database
+            _tell(study, tune, trial, sc)
         outcome.run += 1
         if on_trial is not None:
             on_trial(trial.number, dict(trial.params), sc, _counts(study)[0], outcome.trials)
@@ -460,9 +505,11 @@ def _run_local(study, tune, me, outcome, finished, engine_threads) -> None:
             if running == 0 or _counts(study)[0] >= outcome.trials:
                 return
             time.sleep(0.5)  # another process runs the last trials: wait for them
-            recover_trials(study, tune, me)
+            recover_trials(study, tune, me, outcome.folder)
             continue
-        trial = _ask(study, tune, me)
+        trial = _ask(study, tune, me, outcome.folder, outcome.trials)
+        if trial is None:
+            continue
         try:
             df = evaluate(trial_task(tune, trial.params, "train", engine_threads))
             finished(trial, score(tune, df, trial.params))
@@ -522,7 +569,9 @@ def _run_dask(study, tune, me, outcome, finished, *, scheduler, workers, engine_
                 slots = max(1, sum(client.nthreads().values()) if client.nthreads() else 1)
                 todo, running = _need(study, outcome.trials)
                 while todo > 0 and len(pending) < slots:
-                    trial = _ask(study, tune, me)
+                    trial = _ask(study, tune, me, outcome.folder, outcome.trials)
+                    if trial is None:
+                        break
                     task = trial_task(tune, trial.params, "train", threads)
                     key = f"shoal-tune-{tune.fingerprint[:12]}-{token}-trial-{trial.number}"
                     fut = client.submit(evaluate, task, key=key, pure=False, retries=2)
@@ -532,7 +581,7 @@ def _run_dask(study, tune, me, outcome, finished, *, scheduler, workers, engine_
                     if running == 0 or _counts(study)[0] >= outcome.trials:
                         return
                     time.sleep(0.5)
-                    recover_trials(study, tune, me)
+                    recover_trials(study, tune, me, outcome.folder)
                     continue
                 try:
                     ready, _ = dask_wait(list(pending), timeout=1.0, return_when="FIRST_COMPLETED")
