@@ -279,6 +279,9 @@ def _figures(tune, df, res: TunedResult, folder: Path) -> list[str]:
                 else:
                     run = np.fmax.accumulate(np.where(np.isnan(yy), -np.inf, yy))
                 ax.step(x, np.where(np.isfinite(run), run, np.nan), where="post", label="best")
+            finite = y[np.isfinite(y)]
+            if finite.size and finite.min() > 0 and finite.max() > 100 * finite.min():
+                ax.set_yscale("log")  # lost vessels cost orders of magnitude: show both
             ax.set_xlabel("trial")
             ax.set_ylabel(mathtext_safe(o.short()))
             ax.legend(fontsize=8)
