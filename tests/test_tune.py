@@ -320,6 +320,11 @@ BAD = {
         "did you mean 'lost'",
     ),
     "names twice": (GOOD + G, "parameters.2.name", "expected unique"),
+    "name of a history column": (
+        GOOD.replace('name = "g"', 'name = "state"'),
+        "parameters.1.name",
+        "a column of the trials' history",
+    ),
     "unknown scheme": (
         GOOD.replace('scheme = "A"', 'scheme = "B"'),
         "scheme",
@@ -492,6 +497,8 @@ def test_the_other_samplers(problem, work, sampler):
     text = tune_text(trials=12, sampler=sampler)
     if sampler == "grid":
         text = text.replace("high = 10\n", "high = 10\ngrid_points = 11\n", 1)
+    if sampler == "cmaes":  # CMA-ES needs two values: tune the optimum A too (f = (g - a)^2)
+        text += G.replace('"g"', '"a"').replace("controller.g", "controller.a")
     tune = load_tune(_write(problem, text + extra, f"{sampler}.toml"))
     outcome, study, res = _run(tune, work / sampler)
     done = _complete(study)
@@ -501,6 +508,11 @@ def test_the_other_samplers(problem, work, sampler):
         assert res.best[0][1]["g"] == 4.0
     else:
         assert len(done) == 12 and len(set(gs)) == 12
+    if sampler == "cmaes":  # sampled by CMA-ES itself (after its first, independent trial)
+        assert any(k.startswith("cma") for k in done[-1].system_attrs), done[-1].system_attrs
+        for t in done:
+            assert t.values[0] == pytest.approx((t.params["g"] - t.params["a"]) ** 2)
+        return
     assert all(0 <= g <= 10 for g in gs)
     best = min(done, key=lambda t: t.values[0])
     assert res.best[0][0] == best.number

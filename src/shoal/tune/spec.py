@@ -100,6 +100,9 @@ MAX_SAMPLES = 100_000
 HELD_OUT_OFFSET = 2**31
 """First sample index of the held-out draws: the training draws are samples 0 .. samples-1
 of the seed, the held-out ones samples 2^31 .. (a disjoint stream of SeedSequence([seed, s]))."""
+RESERVED_COLUMNS = ("number", "state", "feasible", "lost_rate", "diverged_draws", "requeue_of",
+                    "failed", "start", "complete")  # fmt: skip
+"""Columns of the trials' history (shoal.tune.study.trials_frame) besides the parameters."""
 EXTRA_METRICS = ("diverged",)
 """Metrics a tune file may name besides the columns of :func:`shoal.metrics_table`."""
 
@@ -581,6 +584,10 @@ def load_tune(path: str | Path, *, text: str | None = None, trials: int | None =
         if labels.index(lab) != i:
             problems.append((f"parameters.{i + 1}.name", f"{_q(lab)} is also parameter "
                              f"{labels.index(lab) + 1}; expected unique names"))  # fmt: skip
+    for i, lab in enumerate(labels):
+        if lab in RESERVED_COLUMNS or re.fullmatch(r"(value|constraint)_\d+", lab):
+            problems.append((f"parameters.{i + 1}.name", f"{_q(lab)} is a column of the "
+                             "trials' history; give the parameter another name"))  # fmt: skip
     if spec.sampler == "grid" and spec.grid_size() > MAX_TRIALS:
         problems.append(("parameters", f"the grid has {spec.grid_size():,} points; expected at "
                          f"most {MAX_TRIALS:,} (fewer grid_points)"))  # fmt: skip
