@@ -724,3 +724,19 @@ def test_two_processes_share_one_study(problem, work):
         sum(line.startswith("trial ") and "->" in line for line in t.splitlines()) for t in texts
     ]
     assert sum(ran) == 8, texts
+
+
+@pytest.mark.parametrize("damage", ["garbage", "truncated"])
+def test_a_damaged_database_is_refused_and_left_as_it_is(problem, work, damage):
+    from shoal.tune.study import TuneResultsError, open_study, run_tune
+
+    tune = load_tune(_write(problem, tune_text(trials=2), "dmg.toml"))
+    out = work / "dmg"
+    run_tune(tune, out)
+    db = out / "study.sqlite3"
+    data = db.read_bytes()
+    db.write_bytes(b"not a database " * 100 if damage == "garbage" else data[:1000])
+    before = db.read_bytes()
+    with pytest.raises(TuneResultsError, match="study.sqlite3.*left as it is"):
+        open_study(tune, out)
+    assert db.read_bytes() == before
