@@ -13,7 +13,7 @@ paths (the paths of ``shoal sweep``), the Monte-Carlo draws every trial is score
     sampler = "tpe"                  # tpe, cmaes, nsga2, random, grid
     trials = 40                      # budget: completed trials
     samples = 50                     # draws per trial (the same draws for every trial)
-    held_out = 200                   # fresh draws the best parameters are scored on again
+    held_out = 200                   # fresh draws the best are scored on (default 4 x samples)
     seed = 1
 
     [set]                            # fixed changes to the scenario
