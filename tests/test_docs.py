@@ -15,7 +15,17 @@ REPO = Path(__file__).resolve().parents[1]
 READING = REPO / "docs" / "reading-of-the-paper.md"
 
 #: What users get: the package, its data, the docs, the examples and the tools.
-PRODUCT = ["src", "scenarios", "sweeps", "examples", "benchmarks", "docs", "scripts", ".ci"]
+PRODUCT = [
+    "src",
+    "scenarios",
+    "sweeps",
+    "tunes",
+    "examples",
+    "benchmarks",
+    "docs",
+    "scripts",
+    ".ci",
+]
 PRODUCT_FILES = ["README.md", "pyproject.toml"]
 
 #: Names of files that users do not have: the outside reading notes and their folder.

@@ -740,3 +740,12 @@ def test_a_damaged_database_is_refused_and_left_as_it_is(problem, work, damage):
     with pytest.raises(TuneResultsError, match="study.sqlite3.*left as it is"):
         open_study(tune, out)
     assert db.read_bytes() == before
+
+
+def test_the_shipped_tune_files_load():
+    robust = load_tune(REPO / "tunes" / "paper-robust.toml")
+    assert robust.scheme_name == "SC-ESO" and robust.labels == ("controller.kp", "eso.bandwidth")
+    assert robust.baseline == {"controller.kp": 10.0, "eso.bandwidth": 3.0}  # the paper's
+    assert robust.spec.samples == 50 and robust.held_out == 200 and len(robust.random) == 42
+    eso = load_tune(REPO / "tunes" / "eso-bandwidth.toml")
+    assert eso.spec.sampler == "grid" and eso.spec.grid_size() == 17 and eso.held_out == 0

@@ -11,7 +11,7 @@ From Python::
     from shoal.tune.spec import load_tune
     from shoal.tune.study import run_tune, open_study, trials_frame
 
-    tune = load_tune("scenarios/tune_paper_robust.toml")
+    tune = load_tune("tunes/paper-robust.toml")
     run_tune(tune, "shoal-results/tunes/paper-robust")
     df = trials_frame(open_study(tune, "shoal-results/tunes/paper-robust"), tune)
 """
