@@ -384,13 +384,21 @@ def _ask(study, tune, me: dict, folder: Path | None = None, budget: int | None =
     """
     from shoal.safety import deferred_signals
 
-    with deferred_signals(), _study_lock(folder):
-        c, r, _ = _counts(study)
-        if budget is not None and c + r >= budget:
-            return None
-        study.sampler = make_sampler(tune, _sampler_seed(tune.seed, c + r))
-        trial = study.ask(fixed_distributions=_distributions(tune))
-        trial.set_user_attr(_CLIENT, me)
+    trial = None
+    try:
+        with deferred_signals(), _study_lock(folder):
+            c, r, _ = _counts(study)
+            if budget is not None and c + r >= budget:
+                return None
+            study.sampler = make_sampler(tune, _sampler_seed(tune.seed, c + r))
+            trial = study.ask(fixed_distributions=_distributions(tune))
+            trial.set_user_attr(_CLIENT, me)
+    except BaseException as exc:
+        # a signal held back while asking is raised as the block ends: the trial just
+        # asked is this process's to put back (the caller never got it)
+        if trial is not None:
+            _interrupted(study, tune, [trial], f"{type(exc).__name__} in this process")
+        raise
     return trial
 
 
@@ -507,14 +515,16 @@ def _run_local(study, tune, me, outcome, finished, engine_threads) -> None:
             time.sleep(0.5)  # another process runs the last trials: wait for them
             recover_trials(study, tune, me, outcome.folder)
             continue
-        trial = _ask(study, tune, me, outcome.folder, outcome.trials)
-        if trial is None:
-            continue
+        trial = None
         try:
+            trial = _ask(study, tune, me, outcome.folder, outcome.trials)
+            if trial is None:
+                continue
             df = evaluate(trial_task(tune, trial.params, "train", engine_threads))
             finished(trial, score(tune, df, trial.params))
         except BaseException as exc:
-            _interrupted(study, tune, [trial], f"{type(exc).__name__} in this process")
+            if trial is not None:
+                _interrupted(study, tune, [trial], f"{type(exc).__name__} in this process")
             raise
 
 
@@ -537,6 +547,7 @@ def _run_dask(study, tune, me, outcome, finished, *, scheduler, workers, engine_
     quiet = contextlib.ExitStack()
     quiet.enter_context(_quiet_logger("distributed"))
     pending: dict = {}
+    asked: dict = {}  # trials this process asked and has not told yet, by number
     try:
         if workers is not None:
             outcome.executor = where = f"local-cluster ({workers} worker{'s' * (workers != 1)})"
@@ -572,6 +583,7 @@ def _run_dask(study, tune, me, outcome, finished, *, scheduler, workers, engine_
                     trial = _ask(study, tune, me, outcome.folder, outcome.trials)
                     if trial is None:
                         break
+                    asked[trial.number] = trial  # put back on any error until it is told
                     task = trial_task(tune, trial.params, "train", threads)
                     key = f"shoal-tune-{tune.fingerprint[:12]}-{token}-trial-{trial.number}"
                     fut = client.submit(evaluate, task, key=key, pure=False, retries=2)
@@ -597,6 +609,7 @@ def _run_dask(study, tune, me, outcome, finished, *, scheduler, workers, engine_
                     df = fut.result()  # a trial's own error is raised here
                     fut.release()
                     finished(trial, score(tune, df, trial.params))
+                    asked.pop(trial.number, None)
         except (OSError, concurrent.futures.CancelledError) as exc:
             raise SweepClusterError(
                 f"lost the connection to the Dask scheduler at {where} ({type(exc).__name__}: "
@@ -606,7 +619,8 @@ def _run_dask(study, tune, me, outcome, finished, *, scheduler, workers, engine_
         if pending:
             with contextlib.suppress(Exception):
                 client.cancel(list(pending))
-            _interrupted(study, tune, list(pending.values()), f"{type(exc).__name__} here")
+        if asked:
+            _interrupted(study, tune, list(asked.values()), f"{type(exc).__name__} here")
         raise
     finally:
         if client is not None:
