@@ -397,7 +397,7 @@ def _run_on_dask(
     """The chunks of ``todo`` on a Dask cluster; returns ``(executor, startup seconds)``."""
     import concurrent.futures
 
-    from distributed import Client, LocalCluster
+    from distributed import Client
     from distributed import wait as dask_wait
 
     t_start = time.perf_counter()
@@ -411,16 +411,7 @@ def _run_on_dask(
         if client is not None:
             executor = where = str(client.scheduler.address)
         elif workers is not None:
-            executor = f"local-cluster ({workers} worker{'s' * (workers != 1)})"
-            cluster = LocalCluster(
-                n_workers=workers,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=None,
-                silence_logs=40,
-            )
-            client = Client(cluster)
+            cluster, client, executor = local_cluster(workers)
             where = executor
         else:
             executor = scheduler
@@ -513,6 +504,22 @@ def _run_on_dask(
 
 
 @contextlib.contextmanager
+def local_cluster(workers: int):
+    """(cluster, client, label) of a local Dask cluster of ``workers`` processes, one thread
+    each, on 127.0.0.1 only, without a dashboard."""
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        silence_logs=40,
+    )
+    return cluster, Client(cluster), f"local-cluster ({workers} worker{'s' * (workers != 1)})"
+
+
 def _quiet_logger(name: str):
     """Only critical messages from the logger ``name`` and its children, for a while."""
     import logging

@@ -532,7 +532,7 @@ def _run_dask(study, tune, me, outcome, finished, *, scheduler, workers, engine_
               worker_timeout) -> None:  # fmt: skip
     import concurrent.futures
 
-    from distributed import Client, LocalCluster
+    from distributed import Client
     from distributed import wait as dask_wait
 
     from shoal.study.execution import (
@@ -541,6 +541,7 @@ def _run_dask(study, tune, me, outcome, finished, *, scheduler, workers, engine_
         _quiet_logger,
         _wait_for_a_worker,
         _warm,
+        local_cluster,
     )
 
     cluster = client = None
@@ -550,16 +551,8 @@ def _run_dask(study, tune, me, outcome, finished, *, scheduler, workers, engine_
     asked: dict = {}  # trials this process asked and has not told yet, by number
     try:
         if workers is not None:
-            outcome.executor = where = f"local-cluster ({workers} worker{'s' * (workers != 1)})"
-            cluster = LocalCluster(
-                n_workers=workers,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=None,
-                silence_logs=40,
-            )
-            client = Client(cluster)
+            cluster, client, where = local_cluster(workers)
+            outcome.executor = where
         else:
             outcome.executor = where = scheduler
             try:
