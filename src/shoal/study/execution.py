@@ -503,7 +503,6 @@ def _run_on_dask(
     return executor, startup
 
 
-@contextlib.contextmanager
 def local_cluster(workers: int):
     """(cluster, client, label) of a local Dask cluster of ``workers`` processes, one thread
     each, on 127.0.0.1 only, without a dashboard."""
@@ -520,6 +519,7 @@ def local_cluster(workers: int):
     return cluster, Client(cluster), f"local-cluster ({workers} worker{'s' * (workers != 1)})"
 
 
+@contextlib.contextmanager
 def _quiet_logger(name: str):
     """Only critical messages from the logger ``name`` and its children, for a while."""
     import logging
