@@ -253,3 +253,33 @@ def test_the_line_says_what_is_left(argv, sig, says, monkeypatch, capsys):
     assert info.value.code == EXIT[sig]
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and says in err and signal.Signals(sig).name in err
+
+
+def test_a_signal_dropped_by_a_finalizer_still_ends_the_command(monkeypatch, capsys):
+    """Python drops an exception raised in a finalizer ("Exception ignored in ..."): a
+    signal that lands there must still end the command with its exit code and line."""
+    import gc
+
+    import shoal._main as entry
+    import shoal.cli.main as cli
+
+    class Finalized:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGINT)  # the handler raises here, and is dropped
+            time.sleep(0.05)
+
+    def command(args=None, prog_name=None):
+        Finalized()
+        gc.collect()
+        raise SystemExit(0)  # the command itself ends normally
+
+    monkeypatch.setattr(cli, "app", command)
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        with pytest.raises(SystemExit) as end:
+            entry.main(["run"])
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    assert end.value.code == 130
+    assert "interrupted by SIGINT" in capsys.readouterr().err

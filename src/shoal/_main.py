@@ -40,7 +40,18 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from shoal.cli.main import app
 
-        app(args=argv, prog_name="shoal")
+        try:
+            app(args=argv, prog_name="shoal")
+        except SystemExit as end:
+            # a signal raised inside a finalizer was dropped by Python: the command went
+            # on to its end, but it was interrupted all the same
+            lost = safety.lost_interrupt()
+            if lost is not None and end.code in (0, None):
+                raise safety.Interrupted(lost) from None
+            raise
+        lost = safety.lost_interrupt()
+        if lost is not None:
+            raise safety.Interrupted(lost)
     except safety.Interrupted as exc:
         # A second signal must not interrupt the message or the exit.
         signal.signal(signal.SIGINT, signal.SIG_IGN)

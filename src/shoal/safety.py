@@ -476,7 +476,16 @@ def _on_signal(signum, frame):  # noqa: ARG001 (the signal module's signature)
         _signals["pending"] = signum  # raised when the critical section ends
         return
     _signals["raised"] = 1
+    _signals["signum"] = signum
     raise Interrupted(signum)
+
+
+def lost_interrupt() -> int | None:
+    """The signal whose :class:`Interrupted` was raised but never reached the command's
+    end, or None. Python drops an exception raised inside a finalizer or a weakref
+    callback (it prints "Exception ignored in ..." and goes on), so a signal that lands
+    there is lost unless the entry point asks."""
+    return _signals.get("signum") if _signals["raised"] else None
 
 
 def install_signal_handlers() -> None:
@@ -486,7 +495,7 @@ def install_signal_handlers() -> None:
     A signal that was ignored when the process started (``nohup``, a background
     job of a script) stays ignored, as the caller asked.
     """
-    _signals.update(defer=0, pending=None, raised=0)
+    _signals.update(defer=0, pending=None, raised=0, signum=None)
     _written.clear()
     for sig in (signal.SIGINT, signal.SIGTERM):
         if signal.getsignal(sig) is not signal.SIG_IGN:
