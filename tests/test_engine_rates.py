@@ -407,3 +407,21 @@ def test_a_cache_folder_that_cannot_be_written_compiles_in_memory(monkeypatch):
     monkeypatch.setattr(codegen, "_LOADED", {})
     res = simulate(run, SimulationOptions(t_end=0.5))
     assert res.status.shape == (1,)
+
+
+@pytest.mark.parametrize(
+    ("value", "match"),
+    [("0.015", "whole multiple of simulation.dt"), ("1e6", "must not exceed t_end")],
+)
+def test_control_period_in_a_file_is_validated(value, match):
+    from pathlib import Path
+
+    from shoal.scenario.files import load_scenario
+    from shoal.scenario.schema import ScenarioFileError
+
+    paper = Path(__file__).resolve().parents[1] / "scenarios" / "paper.toml"
+    with pytest.raises(ScenarioFileError, match=match) as err:
+        load_scenario(paper, {"simulation.control_period": float(value)})
+    assert "simulation.control_period" in str(err.value)
+    ok = load_scenario(paper, {"simulation.control_period": 0.05})
+    assert ok.options.control_every == 5

@@ -70,15 +70,21 @@ def _template() -> tuple[str, str, str]:
     return head, tail, text
 
 
-def _called_dispatchers(fn: CPUDispatcher) -> list[CPUDispatcher]:
-    """The compiled functions ``fn``'s code names as globals (one level)."""
-    code = fn.py_func.__code__
+def _global_names(py) -> list[str]:
+    """The names ``py``'s code reads (globals and attributes), nested code objects
+    (comprehensions) included, sorted."""
+    code = py.__code__
     names = set(code.co_names)
-    for const in code.co_consts:  # nested code objects (comprehensions)
+    for const in code.co_consts:
         if inspect.iscode(const):
             names.update(const.co_names)
+    return sorted(names)
+
+
+def _called_dispatchers(fn: CPUDispatcher) -> list[CPUDispatcher]:
+    """The compiled functions ``fn``'s code names as globals (one level)."""
     glb = fn.py_func.__globals__
-    return [glb[n] for n in sorted(names) if isinstance(glb.get(n), CPUDispatcher)]
+    return [glb[n] for n in _global_names(fn.py_func) if isinstance(glb.get(n), CPUDispatcher)]
 
 
 def _constant_text(value) -> str | None:
@@ -95,19 +101,15 @@ def _constant_text(value) -> str | None:
 def _constants(py) -> str:
     """The values of the constants ``py`` reads from its globals (and as attributes of the
     modules it names): Numba compiles them in, and they may come from another file."""
-    code = py.__code__
-    names = set(code.co_names)
-    for const in code.co_consts:
-        if inspect.iscode(const):
-            names.update(const.co_names)
+    names = _global_names(py)
     glb = py.__globals__
     out = []
-    for name in sorted(names):
+    for name in names:
         if name not in glb:
             continue
         value = glb[name]
         if inspect.ismodule(value):
-            for attr in sorted(names):
+            for attr in names:
                 text = _constant_text(getattr(value, attr, _MISSING))
                 if text is not None:
                     out.append(f"{name}.{attr}={text}")

@@ -375,24 +375,21 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
     t_end = sim.t_end if sim.t_end is not None else path.duration
     t_field = "simulation.t_end" if sim.t_end is not None else "path (its duration)"
     n_steps = step_count(t_end, sim.dt)  # exact: dt = 5e-324 gives the true count, not inf
+
+    def multiple_of_dt(name: str, value: float) -> bool:
+        if _record_ratio_problem(value, sim.dt):
+            problems.add(
+                f"simulation.{name}",
+                f"must be a whole multiple of simulation.dt ({sim.dt:g} s); got {value:g} s",
+            )
+            return False
+        return True
+
     every = 0
-    if sim.record_interval > 0:
-        if _record_ratio_problem(sim.record_interval, sim.dt):
-            problems.add(
-                "simulation.record_interval",
-                f"must be a whole multiple of simulation.dt ({sim.dt:g} s); got "
-                f"{sim.record_interval:g} s",
-            )
-        else:
-            every = step_count(sim.record_interval, sim.dt)
-    if sim.control_period is not None:
-        if _record_ratio_problem(sim.control_period, sim.dt):
-            problems.add(
-                "simulation.control_period",
-                f"must be a whole multiple of simulation.dt ({sim.dt:g} s); got "
-                f"{sim.control_period:g} s",
-            )
-        elif step_count(sim.control_period, sim.dt) > n_steps:
+    if sim.record_interval > 0 and multiple_of_dt("record_interval", sim.record_interval):
+        every = step_count(sim.record_interval, sim.dt)
+    if sim.control_period is not None and multiple_of_dt("control_period", sim.control_period):
+        if step_count(sim.control_period, sim.dt) > n_steps:
             problems.add(
                 "simulation.control_period",
                 f"must not exceed t_end ({t_end:g} s, from {t_field}); got "
