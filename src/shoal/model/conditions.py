@@ -1,0 +1,76 @@
+"""The conditions of a run: the sea (current, wind, waves), the sensors, the actuators and
+the vessels' hulls, with the seed of their random parts.
+
+A :class:`~shoal.engine.options.Run` without conditions (``conditions=None``) is the
+paper's idealised world: exact measurements, the actuator clip only, the disturbance model
+alone. With conditions, the engine compiles a kernel whose plant includes the loads and
+whose loop measures through the sensors and applies the force through the actuators
+(:mod:`shoal.engine.kernel`). Every random element is seeded from ``seed``: the same seed,
+the same sea and the same noise, on every run and thread count.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from shoal.environment.current import Current
+from shoal.environment.waves import Waves
+from shoal.environment.wind import Wind
+from shoal.model.actuators import Actuators
+from shoal.model.geometry import CYBERSHIP2_HULL, Hull
+from shoal.model.sensors import Sensors
+
+__all__ = ["Conditions"]
+
+
+@dataclass(frozen=True)
+class Conditions:
+    """What a run's vessels meet besides the paper's disturbance.
+
+    Attributes:
+        current: the ocean current, or None.
+        wind: the wind, or None.
+        waves: the sea state, or None.
+        sensors: the instruments (noise, bias, rates, latency), or None for exact
+            measurements.
+        actuators: lag, rate limit and dead band, or None for the clip only.
+        hull: the vessels' geometry (one for all, or one per vessel).
+        seed: seeds every random part (>= 0).
+        series_interval: grid interval (s) of the current's and wind's time series, which
+            the engine interpolates linearly.
+    """
+
+    current: Current | None = None
+    wind: Wind | None = None
+    waves: Waves | None = None
+    sensors: Sensors | None = None
+    actuators: Actuators | None = None
+    hull: Hull | Sequence[Hull] = CYBERSHIP2_HULL
+    seed: int = 0
+    series_interval: float = 0.1
+
+    def __post_init__(self) -> None:
+        if (
+            isinstance(self.seed, bool)
+            or not isinstance(self.seed, int)
+            or not (0 <= self.seed < 2**63)
+        ):
+            raise ValueError(
+                f"Conditions.seed must be a whole number in [0, 2^63), got {self.seed!r}"
+            )
+        if not (isinstance(self.series_interval, int | float) and self.series_interval > 0):
+            raise ValueError(
+                f"Conditions.series_interval must be a positive time (s), got "
+                f"{self.series_interval!r}"
+            )
+        if not isinstance(self.hull, Hull):
+            object.__setattr__(self, "hull", tuple(self.hull))
+
+    def hulls(self, n_vessels: int) -> tuple[Hull, ...]:
+        """One hull per vessel."""
+        if isinstance(self.hull, Hull):
+            return (self.hull,) * n_vessels
+        if len(self.hull) != n_vessels:
+            raise ValueError(f"Conditions.hull has {len(self.hull)} hulls for {n_vessels} vessels")
+        return tuple(self.hull)
