@@ -17,6 +17,7 @@ from shoal.control.observers import (
     Observer,
 )
 from shoal.guidance.path import Path
+from shoal.model.conditions import Conditions
 from shoal.model.disturbances import (
     PAPER_DISTURBANCE,
     DisturbanceModel,
@@ -302,6 +303,8 @@ class Run:
         cbar: the Cbar reading of the nominal model.
         label: name of the scheme (for tables and plots).
         tau_min: lower actuator limits; None means -tau_max.
+        conditions: the sea, sensors and actuators (:class:`shoal.model.conditions.Conditions`),
+            or None for the paper's idealised world (exact measurements, the clip only).
     """
 
     nominal: Sequence[VesselParameters]
@@ -317,6 +320,7 @@ class Run:
     cbar: CbarReading = CbarReading.KINEMATIC
     label: str = "run"
     tau_min: np.ndarray | None = None
+    conditions: Conditions | None = None
 
     def __post_init__(self) -> None:
         n = len(self.nominal)
@@ -350,6 +354,13 @@ class Run:
         object.__setattr__(self, "nominal", tuple(self.nominal))
         object.__setattr__(self, "plant", tuple(self.plant))
         object.__setattr__(self, "cbar", CbarReading(self.cbar))
+        if self.conditions is not None:
+            if not isinstance(self.conditions, Conditions):
+                raise TypeError(
+                    f"conditions must be a shoal.Conditions or None, got "
+                    f"{type(self.conditions).__name__}"
+                )
+            self.conditions.hulls(n)  # one hull per vessel, or one for all
 
     @property
     def n_vessels(self) -> int:
