@@ -36,6 +36,11 @@ _KERNEL_MODULES = (
     "engine/options.py",
     "engine/kernel.py",
     "engine/codegen.py",
+    "engine/world.py",
+    "engine/rng.py",
+    "engine/_standins.py",
+    "environment/wind.py",
+    "environment/waves.py",
 )  # fmt: skip
 
 

@@ -58,9 +58,21 @@ from shoal.engine.options import (
     _S_TRANS,
     HELD_SIZE,  # noqa: F401 (the layout of held below)
     N_CHANNELS,
+    N_CHANNELS_WORLD,
     STATUS_NONFINITE,
     STATUS_OK,
     STATUS_RUNAWAY,
+)
+from shoal.engine.world import (
+    H_SMEAS,
+    W_ACT,
+    W_SENSORS,
+    W_TC,
+    actuator_command,
+    actuator_rate,
+    environment_loads,
+    sensors_start,
+    sensors_step,
 )
 from shoal.guidance.formation import desired_state
 from shoal.guidance.path import LEADER_SIZE, leader_state
@@ -69,6 +81,9 @@ from shoal.model.disturbances import (
     velocity_disturbance,
 )
 from shoal.model.vessel import (
+    M11,
+    M22,
+    M32,
     cbar_mul,
     m_inv_mul,
     mbar_mul,
@@ -96,8 +111,12 @@ def control(p, m, t, meas, ref, theta_hat, fleet, i, out):
 
 COUPLED = False  # vessels advance one by one (faster); True: the whole fleet per step
 SAMPLED = False  # continuous control; True: sampled-data control (a control period)
+WORLD = False  # the paper's world; True: conditions (sea, sensors, actuators)
 # isort: on
 # END BINDINGS
+
+NX = 9 if WORLD else 6  # plant state per vessel: eta, nu (and the applied force)
+NCH = N_CHANNELS_WORLD if WORLD else N_CHANNELS  # recorded channels per vessel
 
 _ARR1 = types.float64[::1]
 _ARR2 = types.float64[:, ::1]
@@ -107,9 +126,12 @@ _START_SIGNATURE = types.void(
     _ARR3,  # model_nom (R, V, MODEL_SIZE)
     _ARR3,  # x0 (R, V, 6)
     _ARR2,  # obs_p (R, Po)
-    _ARR3,  # xp (R, V, 6): plant state
+    _ARR3,  # xp (R, V, NX): plant state
     _ARR3,  # xo (R, V, n_obs): observer state
     _ARR3,  # acc (R, V, N_METRICS)
+    _ARR3,  # world (R, V, WORLD_SIZE): conditions (shoal.engine.world)
+    _ARR3,  # held (R, V, held size)
+    _ARR4,  # hist (R, V, L, NX): the last true states (sensor latency)
 )
 _ADVANCE_SIGNATURE = types.void(
     types.int64,  # n0: first step of this call
@@ -125,13 +147,17 @@ _ADVANCE_SIGNATURE = types.void(
     _ARR2,  # obs_p (R, Po)
     _ARR2,  # ctrl_p (R, Pc)
     _ARR1,  # settings
-    _ARR3,  # xp (R, V, 6)
+    _ARR3,  # xp (R, V, NX)
     _ARR3,  # xo (R, V, n_obs)
-    _ARR3,  # held (R, V, HELD_SIZE): sampled-data values held between samples
-    _ARR4,  # records (R, n_rec, V, N_CHANNELS)
+    _ARR3,  # held (R, V, held size): sampled-data (and sensor) values held between samples
+    _ARR4,  # records (R, n_rec, V, NCH)
     _ARR3,  # acc (R, V, N_METRICS)
     types.int64[::1],  # status (R,)
     _ARR2,  # fail (R, 9): t, vessel, eta, nu, status
+    _ARR3,  # world (R, V, WORLD_SIZE)
+    _ARR3,  # series (R, G, 4): current and wind on a grid
+    _ARR3,  # comps (R, C, WAVE_COMPONENT_SIZE): wave components
+    _ARR4,  # hist (R, V, L, NX)
 )
 
 _H_MEAS, _H_TH, _H_COUT, _H_TAU = 0, 8, 11, 17  # offsets in held (HELD_SIZE per vessel)
@@ -195,9 +221,39 @@ def _time_terms(vd, sv, t):
 @kernel(inline="always")
 def _vessel_view(rd, scr, v):
     """Vessel v's data (vd) and scratch (sv) from its run's (rd) and the run's scratch."""
-    vd = (rd[0][v], rd[1][v], rd[2][v], rd[3][v], rd[4][v], rd[5], rd[6], rd[7], rd[8], rd[9])
-    sv = (scr[0], scr[1][v], scr[2], scr[3], scr[4], scr[5][v], scr[6][v : v + 1])
+    vd = (rd[0][v], rd[1][v], rd[2][v], rd[3][v], rd[4][v], rd[5], rd[6], rd[7], rd[8], rd[9],
+          rd[10][v], rd[11], rd[12])  # fmt: skip
+    sv = (scr[0], scr[1][v], scr[2], scr[3], scr[4], scr[5][v], scr[6][v : v + 1], scr[7][v],
+          scr[8])  # fmt: skip
     return vd, sv
+
+
+@kernel(inline="always")
+def _measure(vd, held, x, t, meas):
+    """What vessel v's observer and controller see at a stage: the sensors' held
+    measurement (with conditions and sensors), else the exact one (:func:`_sense`)."""
+    if WORLD and vd[10][W_SENSORS] > 0.5:
+        for k in range(8):
+            meas[k] = held[H_SMEAS + k]
+    else:
+        _sense(x, t, meas)
+
+
+@kernel(inline="always")
+def _step_begin(vd, held, hist, n, xp):
+    """At the start of step n: the sensors store the true state and deliver what is due."""
+    if WORLD and vd[10][W_SENSORS] > 0.5:
+        sensors_step(vd[10], held, hist, n, xp)
+
+
+@kernel(inline="always")
+def _command(vd, cout, tau):
+    """The controller's command through the actuator's static part: the clip (Eq. 38), and
+    with conditions the dead band first."""
+    if WORLD:
+        actuator_command(vd[10], cout, vd[4], tau)
+    else:
+        _actuate(cout, vd[4], tau)
 
 
 @kernel(inline="always")
@@ -256,6 +312,129 @@ def _outputs(m, xp, meas, ref, cout, tau, th, a0, a1, a2, out):
 
 
 # ---------------------------------------------------------------------------
+# With conditions: the plant at sea, the sensors' measurement, the actuators' lag
+# ---------------------------------------------------------------------------
+
+
+@kernel(inline="always")
+def _plant_world(vd, sv, t, xp, tau_s, dxp):
+    """Plant derivative at sea (shoal.environment.current): with nu_r = nu - nu_c,
+
+        M nu_r_dot = tau + tau_wind + tau_wave1 + tau_drift + tau_d(nu_r, t) - tau_g(nu_r)
+                     - C(nu_r) nu_r - D nu_r,        nu_dot = nu_r_dot + nu_c_dot,
+
+    eta_dot = R(psi) nu; tau is the actuators' applied force: their state (a channel with a
+    lag, dtau/dt = :func:`actuator_rate`) or the command tau_s itself. Writes the loads and
+    the applied force into the vessel's scratch (sv[7]); returns nu_dot."""
+    w = vd[10]
+    mp = vd[1]
+    loads = sv[7]
+    psi = xp[2]
+    u = xp[3]
+    vv = xp[4]
+    r = xp[5]
+    c = math.cos(psi)
+    s = math.sin(psi)
+    environment_loads(w, vd[11], vd[12], t, xp[0], xp[1], psi, c, s, u, vv, r, loads)
+    dynamic = w[W_ACT] > 0.5
+    for j in range(3):
+        if dynamic and w[W_TC + j] > 0.0:
+            loads[13 + j] = xp[6 + j]
+            dxp[6 + j] = actuator_rate(w, tau_s, xp[6:9], j)
+        else:
+            loads[13 + j] = tau_s[j]
+            dxp[6 + j] = 0.0
+    ur = u - loads[0]
+    vr = vv - loads[1]
+    dd0, dd1, dd2 = velocity_disturbance(vd[2], ur, vr, r)
+    cd0, cd1, cd2 = rigid_body_forces(mp, ur, vr, r)
+    tdist = sv[5]
+    a0, a1, a2 = m_inv_mul(
+        mp,
+        loads[13] + loads[4] + loads[7] + loads[10] + dd0 + tdist[0] - cd0,
+        loads[14] + loads[5] + loads[8] + loads[11] + dd1 + tdist[1] - cd1,
+        loads[15] + loads[6] + loads[9] + loads[12] + dd2 + tdist[2] - cd2,
+    )
+    a0 += loads[2]
+    a1 += loads[3]
+    dxp[0] = c * u - s * vv
+    dxp[1] = s * u + c * vv
+    dxp[2] = r
+    dxp[3] = a0
+    dxp[4] = a1
+    dxp[5] = a2
+    return a0, a1, a2
+
+
+@kernel
+def _world_rhs(vd, sv, held, v, t, xp, xo, meas, fleet, dxp, dxo):
+    """Continuous control at sea: :func:`_vessel_rhs` with the measurement ``meas`` from the
+    sensors, the dead band, the actuators' lag and the loads; the observer is told the
+    command it asked for (after the clip), not the force the actuators deliver."""
+    m = vd[0]
+    obs_p = vd[8]
+    ref, th, cout, tau_s = sv[1], sv[2], sv[3], sv[4]
+    _time_terms(vd, sv, t)
+    obs_estimate(obs_p, m, xo, meas, th)
+    control(vd[9], m, t, meas, ref, th, fleet, v, cout)
+    actuator_command(vd[10], cout, vd[4], tau_s)
+    _plant_world(vd, sv, t, xp, tau_s, dxp)
+    obs_derivative(obs_p, m, t, xo, meas, tau_s, dxo)
+
+
+@kernel
+def _world_rhs_held(vd, sv, held, v, t, xp, xo, meas, fleet, dxp, dxo):
+    """Sampled control at sea: the plant under the held command (through the actuators), a
+    continuous-time observer under the held measurement and command."""
+    _time_terms(vd, sv, t)
+    h_meas = held[_H_MEAS : _H_MEAS + 8]
+    h_tau = held[_H_TAU : _H_TAU + 3]
+    _plant_world(vd, sv, t, xp, h_tau, dxp)
+    obs_derivative(vd[8], vd[0], t, xo, h_meas, h_tau, dxo)
+
+
+@kernel(inline="always")
+def _world_outputs(vd, sv, xp, meas, cout, th, dxp, out):
+    """The recorded channels at sea: the paper's 27 of the true state and the applied force,
+    then the current's equivalent load, the wind, first-order wave and drift loads and the
+    measurement (see shoal.engine.options.WORLD_CHANNELS)."""
+    truth = sv[8]
+    _sense(xp, 0.0, truth)
+    loads = sv[7]
+    _outputs(vd[0], xp, truth, sv[1], cout, loads[13:16], th, dxp[3], dxp[4], dxp[5], out)
+    # the current as a load in the paper's form M nu_dot = tau + tau_current + ... - C(nu) nu
+    # - D nu: M nu_c_dot + [C(nu) nu + D nu - tau_v(nu)] - [C(nu_r) nu_r + D nu_r - tau_v(nu_r)]
+    mp = vd[1]
+    u = xp[3]
+    vv = xp[4]
+    r = xp[5]
+    ur = u - loads[0]
+    vr = vv - loads[1]
+    c0, c1, c2 = rigid_body_forces(mp, u, vv, r)
+    q0, q1, q2 = velocity_disturbance(vd[2], u, vv, r)
+    e0, e1, e2 = rigid_body_forces(mp, ur, vr, r)
+    p0, p1, p2 = velocity_disturbance(vd[2], ur, vr, r)
+    out[27] = mp[M11] * loads[2] + (c0 - q0) - (e0 - p0)
+    out[28] = mp[M22] * loads[3] + (c1 - q1) - (e1 - p1)
+    out[29] = mp[M32] * loads[3] + (c2 - q2) - (e2 - p2)
+    for j in range(9):
+        out[30 + j] = loads[4 + j]
+    for j in range(6):
+        out[39 + j] = meas[j]
+
+
+@kernel
+def _world_outputs_continuous(vd, sv, held, xp, meas, dxp, out):
+    _world_outputs(vd, sv, xp, meas, sv[3], sv[2], dxp, out)
+
+
+@kernel
+def _world_outputs_held(vd, sv, held, xp, meas, dxp, out):
+    _world_outputs(vd, sv, xp, meas, held[_H_COUT : _H_COUT + 6], held[_H_TH : _H_TH + 3], dxp,
+                   out)  # fmt: skip
+
+
+# ---------------------------------------------------------------------------
 # One vessel's derivative, and its evaluation at the first stage of a step
 # ---------------------------------------------------------------------------
 
@@ -297,7 +476,7 @@ def _sample(vd, sv, held, v, t, period, xo, meas, fleet):
     _time_terms(vd, sv, t)
     obs_estimate(obs_p, m, xo, meas, th)
     control(vd[9], m, t, meas, sv[1], th, fleet, v, cout)
-    _actuate(cout, vd[4], tau)
+    _command(vd, cout, tau)
     for k in range(8):
         held[_H_MEAS + k] = meas[k]
     for k in range(3):
@@ -323,9 +502,13 @@ def _outputs_held(vd, sv, held, xp, meas, dxp, out):
     )  # fmt: skip
 
 
-# the rate the scheme runs at: only its path is compiled
-_rhs = _vessel_rhs_held if SAMPLED else _vessel_rhs
-_record = _outputs_held if SAMPLED else _outputs_continuous
+# the rate the scheme runs at, in its world: only its path is compiled
+if WORLD:
+    _rhs = _world_rhs_held if SAMPLED else _world_rhs
+    _record = _world_outputs_held if SAMPLED else _world_outputs_continuous
+else:
+    _rhs = _vessel_rhs_held if SAMPLED else _vessel_rhs
+    _record = _outputs_held if SAMPLED else _outputs_continuous
 
 
 # ---------------------------------------------------------------------------
@@ -438,7 +621,8 @@ def _stage(rd, scr, held, t, xs, xos, meas, fleet, dxs, dxos):
     measurements communicated before any vessel's controller runs."""
     n_v = xs.shape[0]
     for v in range(n_v):
-        _sense(xs[v], t, meas[v])
+        vd, sv = _vessel_view(rd, scr, v)
+        _measure(vd, held[v], xs[v], t, meas[v])
     _communicate(meas, fleet)
     for v in range(n_v):
         vd, sv = _vessel_view(rd, scr, v)
@@ -446,19 +630,26 @@ def _stage(rd, scr, held, t, xs, xos, meas, fleet, dxs, dxos):
 
 
 @kernel(_nrt=True)
+def _scratch(n_v):
+    """Scratch of the loop's shared and per-vessel values (see :func:`_vessel_view`)."""
+    lead = np.full(LEADER_SIZE + 1, np.nan)  # last slot: time of the cached values
+    # lead, ref (per vessel), theta_hat, controller output, tau, tau_d(t) (per vessel), the
+    # time each vessel's cached terms are for, loads (per vessel) and the true measurement
+    return (lead, np.empty((n_v, 9)), np.empty(3), np.empty(6), np.empty(3), np.empty((n_v, 3)),
+            np.full(n_v, np.nan), np.zeros((n_v, 16)), np.empty(8))  # fmt: skip
+
+
+@kernel(_nrt=True)
 def _fleet_work(n_v, n_obs):
     """Scratch space of a fleet's loop."""
-    lead = np.full(LEADER_SIZE + 1, np.nan)  # last slot: time of the cached values
-    scr = (lead, np.empty((n_v, 9)), np.empty(3), np.empty(6), np.empty(3), np.empty((n_v, 3)),
-           np.full(n_v, np.nan))  # fmt: skip
-    return (scr, np.empty((n_v, 8)), np.empty((n_v, 8)), np.empty((n_v, 6)),
-            np.empty((n_v, 6)), np.empty((n_v, 6)), np.empty((n_v, 6)), np.empty((n_v, n_obs)),
+    return (_scratch(n_v), np.empty((n_v, 8)), np.empty((n_v, 8)), np.empty((n_v, NX)),
+            np.empty((n_v, NX)), np.empty((n_v, NX)), np.empty((n_v, NX)), np.empty((n_v, n_obs)),
             np.empty((n_v, n_obs)), np.empty((n_v, n_obs)), np.empty((n_v, n_obs)),
-            np.empty((n_v, 6)), np.empty((n_v, n_obs)), np.empty((n_v, N_CHANNELS)))  # fmt: skip
+            np.empty((n_v, NX)), np.empty((n_v, n_obs)), np.empty((n_v, NCH)))  # fmt: skip
 
 
 @kernel
-def _advance_run(n0, n1, rd, settings, xp, xo, held, rec, acc, fail_row, work):
+def _advance_run(n0, n1, rd, settings, xp, xo, held, hist, rec, acc, fail_row, work):
     """Advance one run's whole fleet from step n0 to n1 (exclusive); returns its status.
 
     Step n evaluates the loop at t_n = n dt (checks, metrics, records) and, unless it is
@@ -475,15 +666,20 @@ def _advance_run(n0, n1, rd, settings, xp, xo, held, rec, acc, fail_row, work):
     h6 = dt / 6.0
     for n in range(n0, n1):
         t = n * dt
+        for v in range(n_v):
+            vd, sv = _vessel_view(rd, scr, v)
+            _step_begin(vd, held[v], hist[v], n, xp[v])
         if _samples_due(n, settings):
             for v in range(n_v):
-                _sense(xp[v], t, meas[v])
+                vd, sv = _vessel_view(rd, scr, v)
+                _measure(vd, held[v], xp[v], t, meas[v])
             _communicate(meas, fleet)
             for v in range(n_v):
                 vd, sv = _vessel_view(rd, scr, v)
                 _sample(vd, sv, held[v], v, t, period, xo[v], meas[v], fleet)
         for v in range(n_v):
-            _sense(xp[v], t, meas[v])
+            vd, sv = _vessel_view(rd, scr, v)
+            _measure(vd, held[v], xp[v], t, meas[v])
         _communicate(meas, fleet)
         for v in range(n_v):  # the first stage, recording each vessel's values as they come
             vd, sv = _vessel_view(rd, scr, v)
@@ -508,30 +704,30 @@ def _advance_run(n0, n1, rd, settings, xp, xo, held, rec, acc, fail_row, work):
         if rec_every > 0 and n % rec_every == 0:
             r_i = n // rec_every
             for v in range(n_v):
-                for k in range(N_CHANNELS):
+                for k in range(NCH):
                     rec[r_i, v, k] = outs[v, k]
         if n == n_steps:
             break
         for v in range(n_v):
-            for j in range(6):
+            for j in range(NX):
                 sp[v, j] = xp[v, j] + h2 * kp1[v, j]
             for j in range(n_obs):
                 so[v, j] = xo[v, j] + h2 * ko1[v, j]
         _stage(rd, scr, held, t + h2, sp, so, meas, fleet, kp2, ko2)
         for v in range(n_v):
-            for j in range(6):
+            for j in range(NX):
                 sp[v, j] = xp[v, j] + h2 * kp2[v, j]
             for j in range(n_obs):
                 so[v, j] = xo[v, j] + h2 * ko2[v, j]
         _stage(rd, scr, held, t + h2, sp, so, meas, fleet, kp3, ko3)
         for v in range(n_v):
-            for j in range(6):
+            for j in range(NX):
                 sp[v, j] = xp[v, j] + dt * kp3[v, j]
             for j in range(n_obs):
                 so[v, j] = xo[v, j] + dt * ko3[v, j]
         _stage(rd, scr, held, t + dt, sp, so, meas, fleet, kp4, ko4)
         for v in range(n_v):
-            for j in range(6):
+            for j in range(NX):
                 xp[v, j] += h6 * (kp1[v, j] + 2.0 * (kp2[v, j] + kp3[v, j]) + kp4[v, j])
             for j in range(n_obs):
                 xo[v, j] += h6 * (ko1[v, j] + 2.0 * (ko2[v, j] + ko3[v, j]) + ko4[v, j])
@@ -539,7 +735,8 @@ def _advance_run(n0, n1, rd, settings, xp, xo, held, rec, acc, fail_row, work):
 
 
 @kernel
-def _advance_vessel(n0, n1, rd, v, settings, xp, xo, held, rec, acc, xy, fail_row, work):
+def _advance_vessel(n0, n1, rd, v, settings, xp, xo, held, hist, rec, acc, xy, fail_row,
+                    work):  # fmt: skip
     """Advance vessel v of an uncoupled scheme alone from step n0 to n1 (exclusive); returns
     (status, step of the failure). Its positions go to ``xy`` (for the fleet's distances).
 
@@ -560,7 +757,8 @@ def _advance_vessel(n0, n1, rd, v, settings, xp, xo, held, rec, acc, xy, fail_ro
     h6 = dt / 6.0
     for n in range(n0, n1):
         t = n * dt
-        _sense(xp, t, meas)
+        _step_begin(vd, held, hist, n, xp)
+        _measure(vd, held, xp, t, meas)
         if _samples_due(n, settings):
             _sample(vd, sv, held, v, t, period, xo, meas, fleet)
         _rhs(vd, sv, held, v, t, xp, xo, meas, fleet, kp1, ko1)
@@ -579,29 +777,29 @@ def _advance_vessel(n0, n1, rd, v, settings, xp, xo, held, rec, acc, xy, fail_ro
         _accumulate(out, acc, lim, t, weight, settings)
         if rec_every > 0 and n % rec_every == 0:
             r_i = n // rec_every
-            for k in range(N_CHANNELS):
+            for k in range(NCH):
                 rec[r_i, k] = out[k]
         if n == n_steps:
             break
-        for j in range(6):
+        for j in range(NX):
             sp[j] = xp[j] + h2 * kp1[j]
         for j in range(n_obs):
             so[j] = xo[j] + h2 * ko1[j]
-        _sense(sp, t + h2, meas)
+        _measure(vd, held, sp, t + h2, meas)
         _rhs(vd, sv, held, v, t + h2, sp, so, meas, fleet, kp2, ko2)
-        for j in range(6):
+        for j in range(NX):
             sp[j] = xp[j] + h2 * kp2[j]
         for j in range(n_obs):
             so[j] = xo[j] + h2 * ko2[j]
-        _sense(sp, t + h2, meas)
+        _measure(vd, held, sp, t + h2, meas)
         _rhs(vd, sv, held, v, t + h2, sp, so, meas, fleet, kp3, ko3)
-        for j in range(6):
+        for j in range(NX):
             sp[j] = xp[j] + dt * kp3[j]
         for j in range(n_obs):
             so[j] = xo[j] + dt * ko3[j]
-        _sense(sp, t + dt, meas)
+        _measure(vd, held, sp, t + dt, meas)
         _rhs(vd, sv, held, v, t + dt, sp, so, meas, fleet, kp4, ko4)
-        for j in range(6):
+        for j in range(NX):
             xp[j] += h6 * (kp1[j] + 2.0 * (kp2[j] + kp3[j]) + kp4[j])
         for j in range(n_obs):
             xo[j] += h6 * (ko1[j] + 2.0 * (ko2[j] + ko3[j]) + ko4[j])
@@ -611,18 +809,13 @@ def _advance_vessel(n0, n1, rd, v, settings, xp, xo, held, rec, acc, xy, fail_ro
 @kernel(_nrt=True)
 def _vessel_work(n_v, n_obs):
     """Scratch space of one vessel's loop."""
-    lead = np.full(LEADER_SIZE + 1, np.nan)  # last slot: time of the cached values
-    # lead, ref (per vessel), theta_hat, controller output, tau, tau_d(t) (per vessel), and
-    # the time each vessel's cached terms are for
-    scr = (lead, np.empty((n_v, 9)), np.empty(3), np.empty(6), np.empty(3), np.empty((n_v, 3)),
-           np.full(n_v, np.nan))  # fmt: skip
-    return (scr, np.empty(8), np.empty((1, 8)), np.empty(6), np.empty(6), np.empty(6),
-            np.empty(6), np.empty(n_obs), np.empty(n_obs), np.empty(n_obs), np.empty(n_obs),
-            np.empty(6), np.empty(n_obs), np.empty(N_CHANNELS))  # fmt: skip
+    return (_scratch(n_v), np.empty(8), np.empty((1, 8)), np.empty(NX), np.empty(NX),
+            np.empty(NX), np.empty(NX), np.empty(n_obs), np.empty(n_obs), np.empty(n_obs),
+            np.empty(n_obs), np.empty(NX), np.empty(n_obs), np.empty(NCH))  # fmt: skip
 
 
 @kernel(_nrt=True)
-def _advance_uncoupled(n0, n1, rd, settings, xp, xo, held, rec, acc, fail_row):
+def _advance_uncoupled(n0, n1, rd, settings, xp, xo, held, hist, rec, acc, fail_row):
     """Advance every vessel of an uncoupled run alone, then fold in the fleet's distances;
     returns the run's status (the earliest failure, the lowest vessel at a tie)."""
     n_v = xp.shape[0]
@@ -633,7 +826,7 @@ def _advance_uncoupled(n0, n1, rd, settings, xp, xo, held, rec, acc, fail_row):
     tmp_fail = np.empty(9)
     work = _vessel_work(n_v, xo.shape[1])
     for v in range(n_v):
-        code, n_bad = _advance_vessel(n0, n1, rd, v, settings, xp[v], xo[v], held[v],
+        code, n_bad = _advance_vessel(n0, n1, rd, v, settings, xp[v], xo[v], held[v], hist[v],
                                       rec[:, v, :], acc[v], xy[v], tmp_fail, work)  # fmt: skip
         if code != STATUS_OK and n_bad < first_bad:
             status = code
@@ -651,10 +844,10 @@ def _advance_uncoupled(n0, n1, rd, settings, xp, xo, held, rec, acc, fail_row):
 
 
 @kernel(_nrt=True)
-def _advance_coupled(n0, n1, rd, settings, xp, xo, held, rec, acc, fail_row):
+def _advance_coupled(n0, n1, rd, settings, xp, xo, held, hist, rec, acc, fail_row):
     """Advance a run's whole fleet step by step (a coupled scheme); returns its status."""
     work = _fleet_work(xp.shape[0], xo.shape[1])
-    return _advance_run(n0, n1, rd, settings, xp, xo, held, rec, acc, fail_row, work)
+    return _advance_run(n0, n1, rd, settings, xp, xo, held, hist, rec, acc, fail_row, work)
 
 
 # only the path the scheme takes is compiled
@@ -662,14 +855,22 @@ _advance = _advance_coupled if COUPLED else _advance_uncoupled
 
 
 @kernel(_START_SIGNATURE, _nrt=True)
-def start_batch(model_nom, x0, obs_p, xp, xo, acc):
-    """Initial states of every run: the plant's x0, the observer's init, empty accumulators."""
+def start_batch(model_nom, x0, obs_p, xp, xo, acc, world, held, hist):
+    """Initial states of every run: the plant's x0 (and zero applied force), the sensors'
+    first samples, the observer's init, empty accumulators."""
     meas = np.empty(8)
     for i in range(x0.shape[0]):
         for v in range(x0.shape[1]):
             for j in range(6):
                 xp[i, v, j] = x0[i, v, j]
-            _sense(xp[i, v], 0.0, meas)
+            for j in range(6, NX):
+                xp[i, v, j] = 0.0
+            if WORLD and world[i, v, W_SENSORS] > 0.5:
+                sensors_start(world[i, v], held[i, v], hist[i, v], xp[i, v])
+                for k in range(8):
+                    meas[k] = held[i, v, H_SMEAS + k]
+            else:
+                _sense(xp[i, v], 0.0, meas)
             obs_init(obs_p[i], model_nom[i, v], meas, xo[i, v])
             for k in range(acc.shape[2]):
                 acc[i, v, k] = 0.0
@@ -681,13 +882,13 @@ def start_batch(model_nom, x0, obs_p, xp, xo, acc):
 @kernel(_ADVANCE_SIGNATURE, parallel=True, _nrt=True)
 def advance_batch(
     n0, n1, model_nom, model_plant, dist, eps, limits, paths, n_seg, speed, obs_p, ctrl_p,
-    settings, xp, xo, held, records, acc, status, fail,
+    settings, xp, xo, held, records, acc, status, fail, world, series, comps, hist,
 ):  # fmt: skip
     """Advance every run still healthy from step n0 to n1 (exclusive)."""
     for i in prange(xp.shape[0]):
         if status[i] != STATUS_OK:
             continue
         rd = (model_nom[i], model_plant[i], dist[i], eps[i], limits[i], paths[i], n_seg[i],
-              speed[i], obs_p[i], ctrl_p[i])  # fmt: skip
-        status[i] = _advance(n0, n1, rd, settings, xp[i], xo[i], held[i], records[i], acc[i],
-                             fail[i])  # fmt: skip
+              speed[i], obs_p[i], ctrl_p[i], world[i], series[i], comps[i])  # fmt: skip
+        status[i] = _advance(n0, n1, rd, settings, xp[i], xo[i], held[i], hist[i], records[i],
+                             acc[i], fail[i])  # fmt: skip

@@ -33,6 +33,7 @@ __all__ = [
     "DivergenceCriteria",
     "SimulationDiverged",
     "CHANNELS",
+    "WORLD_CHANNELS",
     "METRIC_FIELDS",
     "MAX_STEPS",
     "step_count",
@@ -54,6 +55,16 @@ CHANNELS: dict[str, tuple[int, str, str]] = {
 }
 """Recorded channels: name -> (offset, meaning, units); each has 3 components."""
 N_CHANNELS = 27
+WORLD_CHANNELS: dict[str, tuple[int, str, str]] = {
+    "tau_current": (27, "the current's equivalent load (body frame)", "N, N, N m"),
+    "tau_wind": (30, "wind load (body frame)", "N, N, N m"),
+    "tau_wave": (33, "first-order wave load (body frame)", "N, N, N m"),
+    "tau_drift": (36, "second-order wave drift load (body frame)", "N, N, N m"),
+    "eta_m": (39, "measured pose [x, y, psi] as the observer sees it", "m, m, rad"),
+    "eta_dot_m": (42, "measured [x_dot, y_dot, r] as the observer sees it", "m/s, m/s, rad/s"),
+}
+"""The channels recorded besides :data:`CHANNELS` for runs with conditions."""
+N_CHANNELS_WORLD = 45
 HELD_SIZE = 20
 """Values a vessel holds between control samples: meas (8), theta_hat (3), the
 controller's output (6) and the applied tau (3)."""

@@ -51,13 +51,16 @@ from shoal.engine.options import (
     CHANNELS,
     HELD_SIZE,
     N_CHANNELS,
+    N_CHANNELS_WORLD,
     N_METRICS,
     STATUS_NONFINITE,
     STATUS_OK,
+    WORLD_CHANNELS,
     Run,
     SimulationDiverged,
     SimulationOptions,
 )
+from shoal.engine.world import WORLD_HELD_SIZE, WORLD_NX, pack_world
 from shoal.guidance.path import SEG_SIZE
 from shoal.model.disturbances import (
     DIST_SIZE,
@@ -86,8 +89,10 @@ class BatchResult:
         runs: the runs.
         options: the options used.
         time: record times (s), shape (n_records,).
-        records: shape (n_runs, n_records, n_vessels, 27): see :data:`CHANNELS`.
-            NaN after a divergence. Runs with fewer vessels are padded with NaN.
+        records: shape (n_runs, n_records, n_vessels, n_channels): see :data:`CHANNELS`
+            (27 values), and :data:`WORLD_CHANNELS` after them (45 in all) when a run has
+            conditions. NaN after a divergence, and in the conditions' channels of runs
+            without conditions. Runs with fewer vessels are padded with NaN.
         accumulators: shape (n_runs, n_vessels, len(METRIC_FIELDS)).
         status: 0 ok, 1 non-finite, 2 runaway, per run.
         failure: per run (time, vessel, eta, nu, status) at the failure (NaN if none).
@@ -128,9 +133,22 @@ class BatchResult:
         if msgs:
             raise SimulationDiverged("; ".join(msgs))
 
+    @property
+    def channels(self) -> dict[str, tuple[int, str, str]]:
+        """The recorded channels: name -> (offset, meaning, units)."""
+        if self.records.shape[-1] == N_CHANNELS_WORLD:
+            return {**CHANNELS, **WORLD_CHANNELS}
+        return dict(CHANNELS)
+
     def channel(self, name: str) -> np.ndarray:
         """Records of one channel, shape (n_runs, n_records, n_vessels, 3)."""
-        off = CHANNELS[name][0]
+        channels = self.channels
+        if name not in channels:
+            raise KeyError(
+                f"no channel {name!r}; recorded: {', '.join(channels)}"
+                + ("" if name not in WORLD_CHANNELS else " (it needs a run with conditions)")
+            )
+        off = channels[name][0]
         return self.records[..., off : off + 3]
 
 
@@ -148,12 +166,13 @@ def kernels_to_compile(runs: Sequence[Run], options: SimulationOptions) -> int:
     todo = set()
     for r in runs:
         fns, discrete, coupled = _scheme_fns(r.observer, r.controller)
-        if not is_ready(fns, discrete, coupled, options.control_every > 0):
-            todo.add(tuple(id(f) for f in fns))
+        world = r.conditions is not None
+        if not is_ready(fns, discrete, coupled, options.control_every > 0, world):
+            todo.add((tuple(id(f) for f in fns), world))
     return len(todo)
 
 
-def _scheme(observer: Observer, controller: Controller, sampled: bool = False):
+def _scheme(observer: Observer, controller: Controller, sampled: bool = False, world: bool = False):
     """The compiled kernel module of a scheme, after checking its parts."""
     for part, n in ((observer, observer.n_parameters), (controller, controller.n_parameters)):
         got = len(part.parameters())
@@ -173,7 +192,8 @@ def _scheme(observer: Observer, controller: Controller, sampled: bool = False):
                 "a numba.njit function"
             )
         fn.compile(sig.args)
-    return scheme_kernel(fns, discrete=discrete, coupled=coupled, sampled=sampled), discrete
+    module = scheme_kernel(fns, discrete=discrete, coupled=coupled, sampled=sampled, world=world)
+    return module, discrete
 
 
 def _scheme_key(run: Run) -> tuple:
@@ -181,7 +201,7 @@ def _scheme_key(run: Run) -> tuple:
     return (tuple(id(f) for f in ok), id(run.controller.kernel()),
             bool(getattr(run.controller, "coupled", False)), run.observer.n_states,
             run.n_vessels, len(run.observer.parameters()),
-            len(run.controller.parameters()))  # fmt: skip
+            len(run.controller.parameters()), run.conditions is not None)  # fmt: skip
 
 
 _CHUNK_SECONDS = 0.1
@@ -220,7 +240,9 @@ def simulate(
     options = options or SimulationOptions()
     n_rec = options.n_records
     v_max = max(r.n_vessels for r in runs)
-    records = np.full((len(runs), n_rec, v_max, N_CHANNELS), np.nan)
+    any_world = any(r.conditions is not None for r in runs)
+    n_ch = N_CHANNELS_WORLD if any_world else N_CHANNELS
+    records = np.full((len(runs), n_rec, v_max, n_ch), np.nan)
     acc = np.full((len(runs), v_max, N_METRICS), np.nan)
     status = np.zeros(len(runs), dtype=np.int64)
     failure = np.full((len(runs), 9), np.nan)
@@ -242,7 +264,10 @@ def simulate(
             first = grp[0]
             n_v = first.n_vessels
             n_thr = max(1, min(threads, len(grp)))
-            module, discrete = _scheme(first.observer, first.controller, options.control_every > 0)
+            world = first.conditions is not None
+            module, discrete = _scheme(
+                first.observer, first.controller, options.control_every > 0, world
+            )
             if discrete and not options.control_every:
                 raise ValueError(
                     f"{type(first.observer).__name__} is a discrete-time observer (it has an "
@@ -250,28 +275,40 @@ def simulate(
                 )
             packed = _pack(grp)
             model_nom, x0, obs_p = packed[0], packed[3], packed[9]
-            whole = len(idx) == len(runs) and n_v == v_max
-            g_rec = records if whole else np.empty((len(grp), n_rec, n_v, N_CHANNELS))
+            g_ch = N_CHANNELS_WORLD if world else N_CHANNELS
+            whole = len(idx) == len(runs) and n_v == v_max and g_ch == n_ch
+            g_rec = records if whole else np.empty((len(grp), n_rec, n_v, g_ch))
             g_acc = acc if whole else np.empty((len(grp), n_v, N_METRICS))
             g_status = status if whole else np.zeros(len(grp), dtype=np.int64)
             g_fail = failure if whole else np.full((len(grp), 9), np.nan)
-            xp = np.empty((len(grp), n_v, 6))
             xo = np.empty((len(grp), n_v, first.observer.n_states))
-            held = np.zeros((len(grp), n_v, HELD_SIZE))
+            g_settings = settings
+            if world:
+                wv, series, comps, hist_len, _ = pack_world(grp, options)
+                xp = np.empty((len(grp), n_v, WORLD_NX))
+                held = np.zeros((len(grp), n_v, WORLD_HELD_SIZE))
+                hist = np.zeros((len(grp), n_v, hist_len, WORLD_NX))
+            else:
+                wv = np.zeros((len(grp), n_v, 1))
+                series = np.zeros((len(grp), 2, 4))
+                comps = np.zeros((len(grp), 1, 1))
+                xp = np.empty((len(grp), n_v, 6))
+                held = np.zeros((len(grp), n_v, HELD_SIZE))
+                hist = np.zeros((len(grp), n_v, 1, 6))
             step = _chunk_steps(len(grp), n_v, n_thr)
             # no more threads than runs: an idle pool costs a single run ~50% here
             numba.set_num_threads(n_thr)
             t0 = _time.perf_counter()
             try:
-                module.start_batch(model_nom, x0, obs_p, xp, xo, g_acc)
+                module.start_batch(model_nom, x0, obs_p, xp, xo, g_acc, wv, held, hist)
                 # runs differ in cost (saturation, divergence): hand them out one at a time
                 with numba.parallel_chunksize(1):
                     n1 = 0
                     while n1 < n_eval:
                         n0, n1 = n1, min(n1 + step, n_eval)
                         module.advance_batch(
-                            n0, n1, model_nom, *packed[1:3], *packed[4:], settings, xp, xo,
-                            held, g_rec, g_acc, g_status, g_fail,
+                            n0, n1, model_nom, *packed[1:3], *packed[4:], g_settings, xp, xo,
+                            held, g_rec, g_acc, g_status, g_fail, wv, series, comps, hist,
                         )  # fmt: skip
                         done += len(grp) * (n1 - n0)
                         if n1 < n_eval and not (g_status[: len(grp)] == STATUS_OK).any():
@@ -291,7 +328,7 @@ def simulate(
             wall += _time.perf_counter() - t0
             if not whole:
                 for k, i in enumerate(idx):
-                    records[i, :, :n_v] = g_rec[k]
+                    records[i, :, :n_v, :g_ch] = g_rec[k]
                     acc[i, :n_v] = g_acc[k]
                     status[i] = g_status[k]
                     failure[i] = g_fail[k]
