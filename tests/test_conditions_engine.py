@@ -271,3 +271,26 @@ def test_validation_names_the_field():
         Actuators(rate_limit=1.0)
     with pytest.raises(ValueError, match="hull"):
         _run(Conditions(hull=()))
+
+
+def test_results_folder_and_figures_hold_the_conditions(tmp_path):
+    """The conditions' channels reach timeseries.nc with units, and the sea figures are made."""
+    from shoal.report.figures import make_figures
+    from shoal.report.results import load_results, write_results
+
+    sens = Sensors(position=SensorChannel(noise_std=0.05, rate=10.0))
+    cond = Conditions(current=Current(0.2, 1.0), seed=3, sensors=sens)
+    res = simulate([_run(cond, tau_max=5.0, label="sea")],
+                   dataclasses.replace(_OPT, t_end=5.0, record_interval=0.1))  # fmt: skip
+    folder = write_results(res, tmp_path / "out")
+    loaded = load_results(folder)
+    ds = loaded.dataset
+    assert ds["tau_current"].attrs["units"] == "N, N, N m"
+    np.testing.assert_array_equal(ds["eta_m"].values, res.channel("eta_m"))
+    stems = []
+    for fo in make_figures(loaded):
+        stems.append(fo.stem)
+        import matplotlib.pyplot as plt
+
+        plt.close(fo.figure)
+    assert "fig17_environment_loads" in stems and "fig18_measurements" in stems

@@ -30,6 +30,8 @@ Fig. 10    yaw torque of one scheme, limits drawn
 Fig. 11-13 the compound disturbance theta and its estimate, per vessel and channel
 Fig. 14    the norms of theta and theta_hat per vessel: force (N), moment (N m)
 Fig. 15    the estimation error per vessel: force (N), moment (N m)
+Fig. 16-18 with conditions: sea state, environmental loads, measurements
+           (:mod:`shoal.report.sea_figures`)
 =========  ===============================================================
 
 Figures 9-15 are of one scheme: SC-ESO if present and not diverged, else the
@@ -709,6 +711,10 @@ def make_figures(
             builds.append(lambda v=v: _fig_disturbance(results, main, c, v))
         builds.append(lambda: _fig_norms(results, main, c))
         builds.append(lambda: _fig_est_errors(results, main, c))
+        from shoal.report.sea_figures import has_conditions, sea_figures
+
+        if has_conditions(results):
+            builds.extend(sea_figures(results, main))
     for build in builds:
         with figure_text():  # no LaTeX, whatever the user's matplotlibrc says
             fo = build()

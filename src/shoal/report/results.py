@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from shoal import safety
-from shoal.engine.options import CHANNELS
+from shoal.engine.options import CHANNELS, WORLD_CHANNELS
 from shoal.engine.simulation import BatchResult
 from shoal.report.metrics import FU2021, metrics_records, reference_records
 
@@ -58,6 +58,8 @@ _BODY = ("u", "v", "r")
 _FRAME = {
     "eta": _EARTH, "nu": _BODY, "eta_d": _EARTH, "eta_e": _EARTH, "v_e": _EARTH,
     "tau_c": _BODY, "tau": _BODY, "theta": _EARTH, "theta_hat": _EARTH,
+    "tau_current": _BODY, "tau_wind": _BODY, "tau_wave": _BODY, "tau_drift": _BODY,
+    "eta_m": _EARTH, "eta_dot_m": _EARTH,
 }  # fmt: skip
 
 _COMPRESSION = {"zlib": True, "complevel": 4}
@@ -83,7 +85,7 @@ def _layout(result: BatchResult):
         ("dof_body", ("dof_body",), np.array(_BODY, dtype=object), {}),
     ]
     data = []
-    for name, (off, meaning, units) in CHANNELS.items():
+    for name, (off, meaning, units) in result.channels.items():
         dof = "dof_earth" if _FRAME[name] == _EARTH else "dof_body"
         data.append(
             (
@@ -180,7 +182,7 @@ def _write_netcdf(path, attrs: dict, sizes: dict, variables: list) -> None:
         for name, dims, values, a in variables:
             values = np.asarray(values)
             text = values.dtype == object
-            compress = name in CHANNELS
+            compress = name in CHANNELS or name in WORLD_CHANNELS
             var = nc.createVariable(
                 name,
                 str if text else values.dtype,
