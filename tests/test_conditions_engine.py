@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import shoal
-from shoal.control.controllers import Backstepping, Controller
+from shoal.control.controllers import Backstepping, Controller, _backstepping
 from shoal.control.observers import NoObserver
 from shoal.engine.options import Run, SimulationOptions
 from shoal.engine.simulation import simulate
@@ -294,3 +294,39 @@ def test_results_folder_and_figures_hold_the_conditions(tmp_path):
 
         plt.close(fo.figure)
     assert "fig17_environment_loads" in stems and "fig18_measurements" in stems
+
+
+@shoal.kernel
+def _coupled_backstepping(p, m, t, meas, ref, theta_hat, fleet, i, out):
+    _backstepping(p, m, t, meas, ref, theta_hat, out)
+
+
+@dataclasses.dataclass(frozen=True)
+class _CoupledBackstepping(Backstepping):
+    """The paper's controller declared as coupled (it ignores the fleet): the fleet path."""
+
+    coupled = True
+
+    def kernel(self):
+        return _coupled_backstepping
+
+
+@pytest.mark.parametrize("period", [None, 0.05])
+def test_fleet_path_at_sea_gives_the_vessel_paths_numbers(period):
+    """With conditions too, the fleet path (a coupled controller that ignores the fleet) and
+    the per-vessel path give the same numbers bit for bit, continuous and sampled."""
+    sc = shoal.paper_scenario()
+    sens = Sensors(position=SensorChannel(noise_std=0.02, rate=10.0, latency=0.1),
+                   heading=SensorChannel(noise_std=0.005, bias_walk=0.001))  # fmt: skip
+    act = Actuators(time_constant=(0.05, 0.05, 0.0), dead_band=0.01)
+    current = Current(0.1, 2.0, speed_std=0.02)
+    cond = Conditions(current=current, sensors=sens, seed=9, actuators=act)
+    run = dataclasses.replace(sc.runs()[0], conditions=cond)
+    gains = {f.name: getattr(run.controller, f.name) for f in dataclasses.fields(run.controller)}
+    fleet_run = dataclasses.replace(run, controller=_CoupledBackstepping(**gains))
+    opts = dataclasses.replace(sc.options, t_end=20.0, control_period=period)
+    a = simulate(run, opts)
+    b = simulate(fleet_run, opts)
+    assert a.records.shape[-1] == 45
+    assert np.array_equal(a.records, b.records, equal_nan=True)
+    assert np.array_equal(a.accumulators, b.accumulators, equal_nan=True)
