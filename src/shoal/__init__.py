@@ -4,7 +4,8 @@ The control loop, a subpackage each, then the workflow around it::
 
     guidance (virtual leader path, formation -> eta_d)
     -> control (observers -> theta_hat, controllers -> tau_c, saturation: SC, clip)
-    -> model (vessel plant, disturbances) -> engine (RK4 closed loop, accumulators)
+    -> model (vessel plant, disturbances, sensors, actuators) + environment (current, wind,
+    waves) -> engine (RK4 closed loop, accumulators)
     scenario (files, validation) -> study (sweeps, store) -> report (metrics, figures, HTML)
     -> cli
 
@@ -52,6 +53,9 @@ _LAZY = {
     "SimulationOptions": "engine.simulation", "simulate": "engine.simulation",
     "CYBERSHIP2_FU2021": "model.vessel", "CbarReading": "model.vessel",
     "VesselParameters": "model.vessel",
+    "Conditions": "model.conditions", "Current": "environment.current",
+    "Wind": "environment.wind", "Waves": "environment.waves", "Sensors": "model.sensors",
+    "SensorChannel": "model.sensors", "Actuators": "model.actuators", "Hull": "model.geometry",
 }  # fmt: skip
 
 
@@ -83,6 +87,7 @@ __all__ = [
     "NO_DISTURBANCE", "NoObserver", "Observer", "ObserverKernels", "PAPER_DISTURBANCE", "Path",
     "Run", "SaturationKind", "Scenario", "Scheme", "SimulationDiverged", "SimulationOptions",
     "Vessel", "VesselParameters", "circle", "kernel", "metrics_table", "paper_scenario",
-    "paper_u_path",
+    "paper_u_path", "Actuators", "Conditions", "Current", "Hull", "SensorChannel", "Sensors",
+    "Waves", "Wind",
     "run_scenario", "simulate", "straight_line", "table3", "to_dataset", "write_results",
 ]  # fmt: skip
