@@ -330,3 +330,18 @@ def test_fleet_path_at_sea_gives_the_vessel_paths_numbers(period):
     assert a.records.shape[-1] == 45
     assert np.array_equal(a.records, b.records, equal_nan=True)
     assert np.array_equal(a.accumulators, b.accumulators, equal_nan=True)
+
+
+def test_runs_with_different_series_intervals_batch_as_alone():
+    """A batch may mix series intervals (a sweep over environment.series_interval): each
+    run's numbers are those it has alone."""
+    cur = Current(0.2, 0.5, speed_std=0.05, direction_std=0.2, speed_time_constant=5.0)
+    runs = [_run(Conditions(current=cur, series_interval=h, seed=2), tau_max=5.0, label=f"{h}")
+            for h in (0.1, 0.25, 0.05)]  # fmt: skip
+    both = simulate(runs, _OPT)
+    for i, r in enumerate(runs):
+        alone = simulate(r, _OPT)
+        assert np.array_equal(both.records[i], alone.records[0], equal_nan=True)
+    assert not np.array_equal(both.records[0], both.records[1], equal_nan=True)
+    with pytest.raises(ValueError, match="series_interval"):
+        simulate(_run(Conditions(current=cur, series_interval=1e-6)), _OPT)

@@ -284,7 +284,7 @@ def simulate(
             xo = np.empty((len(grp), n_v, first.observer.n_states))
             g_settings = settings
             if world:
-                wv, series, comps, hist_len, _ = pack_world(grp, options)
+                wv, series, comps, hist_len = pack_world(grp, options)
                 xp = np.empty((len(grp), n_v, WORLD_NX))
                 held = np.zeros((len(grp), n_v, WORLD_HELD_SIZE))
                 hist = np.zeros((len(grp), n_v, hist_len, WORLD_NX))

@@ -44,7 +44,8 @@ WORLD_NX = 9
 W_CURRENT, W_WIND, W_WAVES, W_SENSORS, W_ACT = range(5)  # flags (1.0 = on)
 W_KEY = 5  # noise key: low and high 32-bit halves
 W_H = 7  # the series' grid interval (s)
-W_SENS = 8  # per instrument (4): every (steps), latency (steps), noise std, walk per sample
+W_NG = 8  # the number of grid points of the run's series
+W_SENS = 9  # per instrument (4): every (steps), latency (steps), noise std, walk per sample
 W_TC = W_SENS + 16  # actuator time constants (3), rate limits (3), dead bands (3)
 W_RATE = W_TC + 3
 W_DEAD = W_RATE + 3
@@ -62,37 +63,49 @@ WORLD_HELD_SIZE = H_SLAST + 4
 _INSTRUMENTS = ("position", "heading", "velocity", "yaw_rate")
 
 
+MAX_SERIES_POINTS = 2_000_000
+"""Most grid points of a run's current and wind series (32 MB a run)."""
+
+
 def _grid(options: SimulationOptions, interval: float) -> np.ndarray:
-    n = int(math.ceil(options.t_end / interval)) + 2
+    n = math.ceil(options.t_end / interval) + 2
+    if n > MAX_SERIES_POINTS:
+        raise ValueError(
+            f"conditions.series_interval ({interval:g} s) gives {n:,} points over t_end = "
+            f"{options.t_end:g} s; expected at most {MAX_SERIES_POINTS:,}: a larger interval "
+            "(the current and the wind vary slowly: 0.1 s is the default)"
+        )
     return np.arange(n) * interval
 
 
 def pack_world(grp: Sequence[Run], options: SimulationOptions):
-    """(world, series, comps, hist_len, series_interval) for a group of runs with conditions.
+    """(world, series, comps, hist_len) for a group of runs with conditions.
 
     Each run's random parts are seeded from its conditions' seed: the current and wind
-    series and the wave components per run, the sensor noise per vessel.
+    series and the wave components per run, the sensor noise per vessel. Runs may have
+    different series intervals (each run's grid fills the start of its row of ``series``).
     """
     n_r, n_v = len(grp), grp[0].n_vessels
     dt = options.dt
     world = np.zeros((n_r, n_v, WORLD_SIZE))
-    intervals = {r.conditions.series_interval for r in grp}
-    if len(intervals) != 1:
-        raise ValueError("runs of one batch group must share conditions.series_interval")
-    interval = intervals.pop()
-    t_grid = _grid(options, interval)
-    series = np.zeros((n_r, len(t_grid), 4))
+    grids = [_grid(options, r.conditions.series_interval) for r in grp]
+    series = np.zeros((n_r, max(len(g) for g in grids), 4))
     comp_list = []
     hist_len = 1
     for k, run in enumerate(grp):
         c = run.conditions
         hulls = c.hulls(n_v)
+        t_grid = grids[k]
         # one generator per purpose, so that adding wind does not change the waves' phases
         if c.current is not None:
-            series[k, :, 0:2] = c.current.series(t_grid, np.random.default_rng([c.seed, 1]))
+            series[k, : len(t_grid), 0:2] = c.current.series(
+                t_grid, np.random.default_rng([c.seed, 1])
+            )
             world[k, :, W_CURRENT] = 1.0
         if c.wind is not None:
-            series[k, :, 2:4] = c.wind.series(t_grid, np.random.default_rng([c.seed, 2]))
+            series[k, : len(t_grid), 2:4] = c.wind.series(
+                t_grid, np.random.default_rng([c.seed, 2])
+            )
             world[k, :, W_WIND] = 1.0
             for v in range(n_v):
                 world[k, v, W_WINDV : W_WINDV + WIND_SIZE] = wind_vector(c.wind, hulls[v])
@@ -103,7 +116,8 @@ def pack_world(grp: Sequence[Run], options: SimulationOptions):
                 world[k, v, W_WAVEV : W_WAVEV + WAVE_VESSEL_SIZE] = wave_vector(c.waves, hulls[v])
         else:
             comp_list.append(np.zeros((0, WAVE_COMPONENT_SIZE)))
-        world[k, :, W_H] = interval
+        world[k, :, W_H] = c.series_interval
+        world[k, :, W_NG] = len(t_grid)
         keys = stream_keys(c.seed, 4, n=n_v)
         for v in range(n_v):
             world[k, v, W_KEY : W_KEY + 2] = key_parts(keys[v])
@@ -144,7 +158,7 @@ def pack_world(grp: Sequence[Run], options: SimulationOptions):
     comps = np.zeros((n_r, n_c, WAVE_COMPONENT_SIZE))
     for k, cl in enumerate(comp_list):
         comps[k, : len(cl)] = cl
-    return world, series, comps, hist_len, interval
+    return world, series, comps, hist_len
 
 
 # ---------------------------------------------------------------------------
@@ -153,12 +167,13 @@ def pack_world(grp: Sequence[Run], options: SimulationOptions):
 
 
 @kernel(inline="always")
-def series_at(series, h, t):
+def series_at(series, h, n_grid, t):
     """The current (north, east), its time derivative (north, east), the wind speed and its
-    direction at time t: linear interpolation of the run's series (grid interval h)."""
+    direction at time t: linear interpolation of the run's series (grid interval h, n_grid
+    points)."""
     x = t / h
     k = int(x)
-    last = series.shape[0] - 2
+    last = n_grid - 2
     if k > last:
         k = last
     f = x - k
@@ -181,7 +196,7 @@ def environment_loads(w, series, comps, t, x, y, psi, c, s, u, v, r, loads):
     for j in range(13):  # [13:16] is the applied force, set by the plant
         loads[j] = 0.0
     if w[W_CURRENT] > 0.5 or w[W_WIND] > 0.5:
-        vn, ve, an, ae, ws, wd = series_at(series, w[W_H], t)
+        vn, ve, an, ae, ws, wd = series_at(series, w[W_H], int(w[W_NG]), t)
         if w[W_CURRENT] > 0.5:
             uc = c * vn + s * ve
             vc = -s * vn + c * ve
