@@ -345,3 +345,19 @@ def test_runs_with_different_series_intervals_batch_as_alone():
     assert not np.array_equal(both.records[0], both.records[1], equal_nan=True)
     with pytest.raises(ValueError, match="series_interval"):
         simulate(_run(Conditions(current=cur, series_interval=1e-6)), _OPT)
+
+
+def test_wind_from_starboard_pushes_the_vessel_to_port():
+    """Heading north, the air moving towards the west (a wind from the east, on the
+    starboard beam): the uncontrolled vessel drifts west (y < 0), and the recorded load at
+    t = 0 is Isherwood's for a beam wind."""
+    from shoal.environment.wind import Wind, isherwood72
+    from shoal.model.geometry import CYBERSHIP2_HULL
+
+    cond = Conditions(wind=Wind(6.0, -math.pi / 2))
+    res = simulate(_run(cond), dataclasses.replace(_OPT, t_end=10.0))
+    eta = res.channel("eta")[0, :, 0]
+    assert eta[-1, 1] < -0.05 and abs(eta[-1, 0]) < abs(eta[-1, 1])
+    tau, *_ = isherwood72(-math.pi / 2, 6.0, CYBERSHIP2_HULL)
+    np.testing.assert_allclose(res.channel("tau_wind")[0, 0, 0], tau, rtol=1e-12, atol=1e-15)
+    assert tau[1] < 0

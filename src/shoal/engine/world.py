@@ -25,15 +25,13 @@ import numpy as np
 from shoal.engine._standins import (  # TEMPORARY
     WAVE_COMPONENT_SIZE,
     WAVE_VESSEL_SIZE,
-    WIND_SIZE,
     wave_load,
     wave_vector,
-    wind_load,
-    wind_vector,
 )
 from shoal.engine.jit import kernel
 from shoal.engine.options import HELD_SIZE, Run, SimulationOptions, step_count
 from shoal.engine.rng import key_parts, normal, stream_keys
+from shoal.environment.wind import WIND_SIZE, wind_load, wind_vector
 
 __all__ = ["pack_world", "WORLD_HELD_SIZE", "WORLD_NX"]
 
