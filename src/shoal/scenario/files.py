@@ -278,7 +278,11 @@ def _params(ref, field: str, problems: _Problems) -> VesselParameters | None:
     if problem is not None:
         problems.add(field, problem)
         return None
-    return VesselParameters(**ref.model_dump())
+    try:
+        return VesselParameters(**ref.model_dump())
+    except ValueError as exc:  # e.g. coriolis = "full" without the rigid-body mass
+        problems.add(field, str(exc))
+        return None
 
 
 def _disturbance(ref) -> DisturbanceModel:

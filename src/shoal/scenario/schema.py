@@ -307,6 +307,23 @@ class VesselParametersSpec(_Model):
     d23: Num
     d32: Num
     source: str = "given in the scenario file"
+    coriolis: Literal["printed", "full"] = Field(
+        "printed",
+        description="printed: the paper's C(nu); full: C_RB + C_A (needs mass and xg)",
+    )
+    mass: NonNegative = Field(0.0, description="rigid-body mass m (kg), for coriolis = full")
+    xg: Num = Field(0.0, description="centre of gravity's x in the body frame (m)")
+    # nonlinear damping (Skjetne et al. 2004), hydrodynamic derivatives as published
+    x_uu: Num = Field(0.0, description="X|u|u (kg/m)")
+    x_uuu: Num = Field(0.0, description="Xuuu (kg s/m^2)")
+    y_vv: Num = Field(0.0, description="Y|v|v (kg/m)")
+    y_rv: Num = Field(0.0, description="Y|r|v (kg)")
+    y_vr: Num = Field(0.0, description="Y|v|r (kg)")
+    y_rr: Num = Field(0.0, description="Y|r|r (kg m)")
+    n_vv: Num = Field(0.0, description="N|v|v (kg)")
+    n_rv: Num = Field(0.0, description="N|r|v (kg m)")
+    n_vr: Num = Field(0.0, description="N|v|r (kg m)")
+    n_rr: Num = Field(0.0, description="N|r|r (kg m^2)")
 
 
 ParameterRef = _either(
@@ -315,7 +332,8 @@ ParameterRef = _either(
     test=_tag_str_or_table,
     message=(
         f"expected the name of a parameter set ({', '.join(sorted(PARAMETER_SETS))}) "
-        "or a table of m11, m22, m33, m23, m32, d11, d22, d33, d23, d32"
+        "or a table of m11, m22, m33, m23, m32, d11, d22, d33, d23, d32 (optionally coriolis, "
+        "mass, xg and the nonlinear damping x_uu .. n_rr; shoal show vessels lists the sets)"
     ),
 )
 

@@ -57,8 +57,9 @@ def _kind(v: Any) -> str:
 
 
 def params_table(p: VesselParameters) -> dict:
-    """Vessel coefficients as a scenario-file table (m11 .. d32)."""
-    return {k: float(v) for k, v in p.coefficients().items()}
+    """Vessel coefficients as a scenario-file table (m11 .. d32, and the extended plant's
+    coriolis, mass, xg and nonlinear damping where the set has them)."""
+    return {k: v if isinstance(v, str) else float(v) for k, v in p.table().items()}
 
 
 def disturbance_table(model: DisturbanceModel) -> dict:
