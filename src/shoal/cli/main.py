@@ -541,7 +541,18 @@ def scenarios() -> None:
 
 @app.command()
 def show(
-    file: Annotated[str, typer.Argument(help="Scenario file, or a bundled scenario's name.")],
+    file: Annotated[
+        str,
+        typer.Argument(
+            help="Scenario file, or a bundled scenario's name; or 'vessels' (the vessel "
+            "library) or 'vessel NAME' (one parameter set).",
+            show_default=False,
+        ),
+    ],
+    name: Annotated[
+        str | None,
+        typer.Argument(help="With 'vessel': the parameter set's name.", show_default=False),
+    ] = None,
     format: Annotated[
         str,
         typer.Option(
@@ -551,7 +562,41 @@ def show(
         ),
     ] = "toml",
 ) -> None:
-    """Print a scenario with every default filled in."""
+    """Print a scenario with every default filled in, or the vessel library.
+
+    `shoal show vessels`: every parameter set's coefficients side by side, the differences
+    marked, and each set's source. `shoal show vessel NAME`: one set with its provenance,
+    notes and hull. (A scenario file named vessels or vessel: give ./vessels.)
+    """
+    if file in ("vessels", "vessel"):
+        from shoal.cli.vessels import show_library, show_vessel
+
+        if Path(file).exists():
+            Console(stderr=True, width=console.width, emoji=False).print(
+                f"note: showing the vessel library; for the file {file} here, give ./{file}"
+            )
+
+        if file == "vessels":
+            if name is not None:
+                raise _bad_input(
+                    f"shoal show vessels takes no name (got {_echo(name)}); for one set: "
+                    "shoal show vessel NAME"
+                )
+            show_library(console)
+            return
+        if name is None:
+            raise _bad_input("shoal show vessel needs a name: shoal show vessel NAME (names: "
+                             "shoal show vessels)")  # fmt: skip
+        try:
+            show_vessel(console, name)
+        except ValueError as exc:
+            raise _bad_input(str(exc)) from None
+        return
+    if name is not None:
+        raise _bad_input(
+            f"shoal show takes one scenario; got a second argument {_echo(name)} (a vessel "
+            "parameter set: shoal show vessel NAME)"
+        )
     from shoal.report.results import _jsonable
     from shoal.scenario.definition import describe_scenario
     from shoal.scenario.toml import dump_spec
