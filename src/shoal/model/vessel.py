@@ -491,8 +491,16 @@ def damping_problem(
     the eigenvalues of (D + D^T)/2. The answer names the worst velocity found.
     """
     lin = np.array([[p.d11, 0.0, 0.0], [0.0, p.d22, p.d23], [0.0, p.d32, p.d33]])
-    eig, vec = np.linalg.eigh(0.5 * (lin + lin.T))
-    worst_nu, worst = vec[:, 0] * 1e-3, eig[0]  # per (unit velocity)^2, at small speed
+    eig = np.linalg.eigvalsh(0.5 * (lin + lin.T))
+    # near nu = 0 the linear part decides: (D + D^T)/2 on the envelope's axes
+    axes_on = [i for i, e in enumerate(envelope) if e > 0]
+    if len(envelope) != 3 or not axes_on or min(envelope) < 0:
+        raise ValueError(f"envelope must be three speeds >= 0, not all 0; got {envelope!r}")
+    sub = 0.5 * (lin + lin.T)[np.ix_(axes_on, axes_on)]
+    sub_eig, sub_vec = np.linalg.eigh(sub)
+    worst_nu = np.zeros(3)
+    worst_nu[axes_on] = sub_vec[:, 0] * 1e-3
+    worst = sub_eig[0]  # per (unit velocity)^2, at small speed
     axes = [np.linspace(-e, e, n) for e in envelope]
     u, v, r = np.meshgrid(*axes, indexing="ij")
     nu = np.stack([u.ravel(), v.ravel(), r.ravel()])
