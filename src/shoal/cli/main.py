@@ -564,9 +564,11 @@ def show(
 ) -> None:
     """Print a scenario with every default filled in, or the vessel library.
 
-    `shoal show vessels`: every parameter set's coefficients side by side, the differences
-    marked, and each set's source. `shoal show vessel NAME`: one set with its provenance,
-    notes and hull. (A scenario file named vessels or vessel: give ./vessels.)
+    `shoal show vessels`: the parameter sets side by side, differences marked, with sources.
+
+    `shoal show vessel NAME`: one set with its provenance, notes and hull.
+
+    A scenario file named vessels or vessel: give ./vessels.
     """
     if file in ("vessels", "vessel"):
         from shoal.cli.vessels import show_library, show_vessel
