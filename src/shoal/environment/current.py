@@ -16,6 +16,12 @@ the equations of relative motion, valid for an irrotational current), and
 (the current-acceleration term of MSS ``otter.m``: the body-frame current turns as the
 vessel turns; dv_c/dt is the slow variation's). See :mod:`shoal.engine.kernel`.
 
+For a constant irrotational current this is exact, also for the rigid-body Coriolis force:
+in 3 DOF, C_RB(nu) nu is linear in (u, v) times r, so M_RB nu_dot + C_RB(nu) nu =
+M_RB nu_r_dot + C_RB(nu_r) nu_r (Fossen 2021, the property behind the equations of relative
+motion). For the slow variation it neglects the fluid's own acceleration force on the hull
+(of order (m + added mass) dv_c/dt, small for correlation times of tens of seconds).
+
 Slow variation (the Gauss-Markov structure of MSS's slowly varying wind block, used for the
 current as in Fossen 2021, Sec. 10.3): speed ``V_c(t) = speed + x_V(t)`` and direction
 ``beta_c(t) = direction + x_beta(t)``, each x a first-order Gauss-Markov process
