@@ -162,7 +162,7 @@ def test_components_are_seeded_and_laid_out():
     a = waves.components(np.random.default_rng(7))
     b = waves.components(np.random.default_rng(7))
     c = waves.components(np.random.default_rng(8))
-    assert a.shape == (360, wm.WAVE_COMPONENT_SIZE)
+    assert a.shape == (360, wm.WAVE_COMPONENT_SIZE) and waves.n_components == 360
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
     lo, hi = waves.frequency_range()

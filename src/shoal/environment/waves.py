@@ -230,13 +230,13 @@ def jonswap(omega, hs, tp, gamma=None, gravity: float = 9.81):
     return out if np.ndim(omega) else float(out)
 
 
-def encounter_frequency(omega, speed, beta):
-    """Encounter frequency (rad/s) ``omega - omega^2 U cos(beta) / g`` (g = 9.81) of a wave
+def encounter_frequency(omega, speed, beta, gravity: float = 9.81):
+    """Encounter frequency (rad/s) ``omega - omega^2 U cos(beta) / g`` of a wave
     of frequency omega (rad/s) met by a vessel at speed U (m/s), beta (rad) the angle from
     the vessel's course to the direction the wave travels (0: following sea, pi: head sea)
     (Fossen 2021 Eq. 10.62). Negative values: the vessel overtakes the wave."""
     omega = np.asarray(omega, dtype=float)
-    return omega - omega**2 * speed * np.cos(beta) / 9.81
+    return omega - omega**2 * speed * np.cos(beta) / gravity
 
 
 def _check_angle(name: str, value) -> None:
@@ -392,6 +392,11 @@ class Waves:
                 f"Waves.n_frequencies x Waves.n_directions = {n} components, more than "
                 f"{MAX_COMPONENTS}: lower one of them"
             )
+
+    @property
+    def n_components(self) -> int:
+        """Rows of :meth:`components`: n_frequencies x n_directions."""
+        return self.n_frequencies * self.n_directions
 
     @property
     def peak_frequency(self) -> float:
@@ -605,17 +610,11 @@ def _i1_series(x):
 
 @kernel
 def _reflection2(x):
-    """Ursell's R^2 at x = k T > 0 from exponentially scaled I1 and K1 (Abramowitz & Stegun
-    9.8.3, 9.8.4, 9.8.7, 9.8.8; |error| < 2.2e-7 on the scaled functions)."""
-    if x <= 3.75:
-        i1e = _i1_series(x) * math.exp(-x)
-    else:
-        t = 3.75 / x
-        i1e = (
-            0.39894228
-            + t * (-0.03988024 + t * (-0.00362018 + t * (0.00163801 + t * (-0.01031555
-            + t * (0.02282967 + t * (-0.02895312 + t * (0.01787654 - t * 0.00420059)))))))
-        ) / math.sqrt(x)  # fmt: skip
+    """Ursell's R^2 at x = k T > 0 from I1 and K1 (Abramowitz & Stegun 9.8.3, 9.8.4, 9.8.7,
+    9.8.8; relative error < 6e-7). Above 3.75 the scaled forms, whose 1/sqrt(x) cancels in
+    the ratio; above 9.5, R^2 = 1/(1 + e^(-4x) (1 + O(1/x))) is 1 to double precision."""
+    if x > 9.5:
+        return 1.0
     if x <= 2.0:
         h = 0.25 * x * x
         k1 = (
@@ -624,15 +623,24 @@ def _reflection2(x):
             + h * (0.15443144 + h * (-0.67278579 + h * (-0.18156897 + h * (-0.01919402
             + h * (-0.00110404 - h * 0.00004686)))))
         ) / x  # fmt: skip
-        k1e = k1 * math.exp(x)
-    else:
-        h = 2.0 / x
-        k1e = (
-            1.25331414
-            + h * (0.23498619 + h * (-0.03655620 + h * (0.01504268 + h * (-0.00780353
-            + h * (0.00325614 - h * 0.00068245)))))
-        ) / math.sqrt(x)  # fmt: skip
-    ratio = k1e / (math.pi * i1e)
+        ratio = k1 / (math.pi * _i1_series(x))
+        return 1.0 / (1.0 + ratio * ratio)
+    h = 2.0 / x
+    k1s = (
+        1.25331414
+        + h * (0.23498619 + h * (-0.03655620 + h * (0.01504268 + h * (-0.00780353
+        + h * (0.00325614 - h * 0.00068245)))))
+    )  # fmt: skip  # sqrt(x) e^x K1(x)
+    if x <= 3.75:
+        ratio = k1s * math.exp(-x) / (math.sqrt(x) * math.pi * _i1_series(x))
+        return 1.0 / (1.0 + ratio * ratio)
+    t = 3.75 / x
+    i1s = (
+        0.39894228
+        + t * (-0.03988024 + t * (-0.00362018 + t * (0.00163801 + t * (-0.01031555
+        + t * (0.02282967 + t * (-0.02895312 + t * (0.01787654 - t * 0.00420059)))))))
+    )  # fmt: skip  # sqrt(x) e^-x I1(x)
+    ratio = k1s / (math.pi * i1s)
     return 1.0 / (1.0 + ratio * ratio * math.exp(-4.0 * x))
 
 
