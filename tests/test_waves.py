@@ -73,7 +73,8 @@ def test_wind_and_hs_give_the_same_fully_developed_sea():
      (1.0, 5.0, 1.0), (1.0, 7.0, 1.0), (2.0, 8.0, 1.0)],
 )  # fmt: skip
 def test_dnv_gamma_rule(hs, tp, gamma):
-    """DNV-RP-C205 3.5.5.5 with k = Tp / sqrt(Hs): 5 up to 3.6, exp(5.75 - 1.15 k) to 5, then 1."""
+    """DNV-RP-C205 (MSS waveSpectrum.m type 7), k = Tp / sqrt(Hs): 5 up to 3.6,
+    exp(5.75 - 1.15 k) to 5, then 1."""
     assert wm.dnv_gamma(hs, tp) == pytest.approx(gamma, rel=1e-14)
 
 
@@ -200,8 +201,8 @@ def test_elevation_statistics_match_the_spectrum():
     # the record's variance is that of the components (random phases) and of the spectrum
     # (all but 1 % of m0 lies in the band)
     var = zeta.var()
-    assert var == pytest.approx(0.5 * np.sum(comps[:, wm.C_A] ** 2), rel=0.03)
-    assert var == pytest.approx(0.99 * 1.2**2 / 16, rel=0.03)
+    assert var == pytest.approx(0.5 * np.sum(comps[:, wm.C_A] ** 2), rel=0.02)
+    assert var == pytest.approx(0.99 * 1.2**2 / 16, rel=0.02)
     assert 4 * math.sqrt(var) == pytest.approx(1.2, rel=0.02)
     # a Welch estimate of the spectrum: S(w) = P(f) / 2 pi, over bands about the peak
     f, P = welch(zeta, fs=1 / dt, nperseg=4096)
@@ -212,7 +213,7 @@ def test_elevation_statistics_match_the_spectrum():
         sel = (w >= lo) & (w < hi)
         est = Sw[sel].mean()
         exact = waves.spectrum_density(w[sel]).mean()
-        assert est == pytest.approx(exact, rel=0.15), (lo, hi)
+        assert est == pytest.approx(exact, rel=0.1), (lo, hi)
     # elevation follows a crest: one regular wave travelling towards mu
     one = np.zeros((1, wm.WAVE_COMPONENT_SIZE))
     one[0, [wm.C_A, wm.C_OMEGA, wm.C_K, wm.C_COS, wm.C_SIN, wm.C_PHASE]] = (

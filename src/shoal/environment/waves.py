@@ -17,7 +17,7 @@ and Motion Control' 2nd ed., Sec. 10.2; MSS ``LIBRARY/environment/waveSpectrum.m
   (:func:`dnv_gamma`). The factor 1 - 0.287 ln gamma is DNV's approximate normalisation:
   the integral is Hs^2/16 within about 1 % for 1 <= gamma <= 7.
 
-**Components** (Fossen 2021 Sec. 10.2.3, Eqs. 10.69-10.72; MSS
+**Components** (Fossen 2021 Ch. 10, the wave elevation as a sum of regular waves; MSS
 ``waveDirectionalSpectrum.m``): the sea is a sum of regular waves
 ``zeta = sum_i a_i cos(w_i t - k_i (x cos mu_i + y sin mu_i) + phi_i)`` with
 ``a_i = sqrt(2 S(w_i) M(mu_i) dw dmu)``, a random frequency inside each of n_frequencies
@@ -41,27 +41,32 @@ motion makes the encounter frequency), ``D = (1 - e^(-k T)) / k``, ``f(u) = sin 
 
 (N about the box's centre, positive bow to starboard). For long waves X1 -> -V dp/dx and
 Y1 -> -V dp/dy at the centre (V = L B T), the Froude-Krylov limit. f and f' use their series
-near 0, so nothing divides by zero. The loads are summed over components (Fossen 2021
-Sec. 10.2.4). Diffraction and radiation are not modelled.
+near 0, so nothing divides by zero. The loads are summed over components, as Fossen
+2021 Ch. 10 sums the force RAOs' (MSS ``waveForceRAO.m``). Diffraction and radiation
+are not modelled.
 
-**Second-order mean drift** per component: Faltinsen's (1990, Ch. 5, Eq. 5.47) short-wave
+**Second-order mean drift** per component: Faltinsen's (1990, Ch. 5) short-wave
 asymptote ``F = (rho g / 2) a^2 integral over the illuminated waterline of sin^2(angle)
 n dl``, evaluated on the box's rectangular waterline, with the energy reflected by each side
 reduced by Ursell's (1947, 'The effect of a fixed vertical barrier on surface waves in deep
-water', Proc. Camb. Phil. Soc. 43) exact reflection coefficient of a surface-piercing
+water', Proc. Camb. Phil. Soc. 43, 374-382) exact reflection coefficient of a surface-piercing
 barrier of draft T, ``R^2 = pi^2 I1(kT)^2 / (pi^2 I1(kT)^2 + K1(kT)^2)``:
 
-    Xd = (rho g / 2) a^2 R^2 B cos(beta) |cos(beta)|    Yd = (rho g / 2) a^2 R^2 L sin(beta)
-    |sin(beta)|    Nd = 0                                (N, N, N m)
+    Xd = (rho g / 2) a^2 R^2 B cos(beta) |cos(beta)|     (N)
+    Yd = (rho g / 2) a^2 R^2 L sin(beta) |sin(beta)|     (N)
+    Nd = 0                                               (N m)
 
 The force pushes the vessel along the waves' travel and scales with a^2; it tends to the
 full-reflection value 1/2 rho g a^2 per metre of exposed side in short waves (R -> 1) and
 falls as (kT)^4 in long waves (R^2 ~ pi^2 (kT)^4 / 4), where a small vessel no longer
 reflects the wave. Each side is treated as an isolated barrier at normal incidence (no
 speed effect); on a box both the force's lines of action pass through the centre, so the
-yaw moment is zero. (We did not use the Daidola et al. (1986) cubic fits in lambda/L of
-Fossen 2011 Sec. 9.7: they are fitted over a range of lambda/L that a small vessel in ocean
-waves leaves, where the cubics diverge, and the copies we read drop g from the units.)
+yaw moment is zero. (We did not use the Daidola et al. (1986) cubic fits in lambda/L as
+coded in AFCS ``wavesSet.m``, which cites Fossen 2011 Sec. 9.7: we could not check the range
+of lambda/L they were fitted on, a small vessel in ocean waves has lambda/L of 10 and more,
+and there the cubics grow as (lambda/L)^3 (C_Y = 108 at lambda/L = 3); that code also
+computes lambda as 2 pi w^2/g (1/m) instead of 2 pi g/w^2 and leaves g out of
+1/2 rho L a^2 C, which is then a mass, not a force.)
 
 **Kernel**: :func:`wave_vector` packs a vessel's numbers and :func:`wave_load` (compiled)
 returns ``(X1, Y1, N1, Xd, Yd, Nd)`` in the body frame from the run's components;
@@ -193,7 +198,7 @@ def ittc(omega, hs, tp):
 
 
 def dnv_gamma(hs, tp) -> float:
-    """The DNV rule for the JONSWAP peak enhancement (DNV-RP-C205 Sec. 3.5.5.5): with
+    """The DNV rule for the JONSWAP peak enhancement (DNV-RP-C205 Sec. 3.5.5; MSS type 7): with
     ``k = Tp / sqrt(Hs)`` (s / m^0.5), gamma = 5 for k <= 3.6, exp(5.75 - 1.15 k) for
     3.6 < k < 5 and 1 for k >= 5."""
     k = _positive_arg("tp", tp) / math.sqrt(_positive_arg("hs", hs))
@@ -234,7 +239,8 @@ def encounter_frequency(omega, speed, beta, gravity: float = 9.81):
     """Encounter frequency (rad/s) ``omega - omega^2 U cos(beta) / g`` of a wave
     of frequency omega (rad/s) met by a vessel at speed U (m/s), beta (rad) the angle from
     the vessel's course to the direction the wave travels (0: following sea, pi: head sea)
-    (Fossen 2021 Eq. 10.62). Negative values: the vessel overtakes the wave."""
+    (Fossen 2021 Ch. 10; MSS ``encounter.m``). Negative values: the vessel overtakes the
+    wave."""
     omega = np.asarray(omega, dtype=float)
     return omega - omega**2 * speed * np.cos(beta) / gravity
 
