@@ -178,10 +178,11 @@ def test_components_are_seeded_and_laid_out():
     np.testing.assert_allclose(a[:, wm.C_KCOS], a[:, wm.C_K] * a[:, wm.C_COS])
     np.testing.assert_allclose(a[:, wm.C_KSIN], a[:, wm.C_K] * a[:, wm.C_SIN])
     assert np.all((a[:, wm.C_PHASE] >= 0) & (a[:, wm.C_PHASE] < 2 * math.pi))
-    # the spreading's weights sum to one: each frequency's energy is S dw
-    S = waves.spectrum_density(omega)
+    # the spreading's weights sum to one: each frequency carries its interval's energy
     e = (0.5 * a[:, wm.C_A] ** 2).reshape(40, 9).sum(axis=1)
-    np.testing.assert_allclose(e, S * dw, rtol=1e-12)
+    exact = [quad(waves.spectrum_density, lo + i * dw, lo + (i + 1) * dw)[0] for i in range(40)]
+    np.testing.assert_allclose(e, exact, rtol=1e-9)
+    assert e.sum() == pytest.approx((1 - 2 * wm.ENERGY_CUTOFF) * _m0(waves), rel=1e-5)
     # the directions span [-pi/2, pi/2] about the mean, symmetric, cos^(2s) weighted
     off = np.angle(np.exp(1j * (mu[:9] - 0.7)))
     np.testing.assert_allclose(off, -np.pi / 2 + (np.arange(9) + 0.5) * np.pi / 9, atol=1e-12)
@@ -495,7 +496,7 @@ def test_spectrum_functions_reject_bad_arguments():
 @given(
     spectrum=st.sampled_from(wm.SPECTRA),
     hs=st.floats(0.01, 30.0),
-    steep=st.floats(0.005, 1 / 7),
+    steep=st.floats(0.005, 0.999 / 7),
     spreading=st.one_of(st.none(), st.floats(0.5, 100.0)),
     seed=st.integers(0, 2**32),
 )
@@ -508,6 +509,8 @@ def test_any_valid_sea_gives_finite_components_and_loads(spectrum, hs, steep, sp
                   n_frequencies=12)  # fmt: skip
     comps = waves.components(np.random.default_rng(seed))
     assert np.all(np.isfinite(comps)) and np.all(comps[:, wm.C_A] >= 0)
-    assert 0.5 * np.sum(comps[:, wm.C_A] ** 2) <= 1.2 * hs**2 / 16
+    # the band's energy, whatever the seed (JONSWAP's normalisation is within 2 %)
+    energy = 0.5 * np.sum(comps[:, wm.C_A] ** 2)
+    assert energy == pytest.approx((1 - 2 * wm.ENERGY_CUTOFF) * hs**2 / 16, rel=0.02)
     loads = wm.wave_load(wm.wave_vector(waves, CYBERSHIP2_HULL), comps, 3.0, 1.0, 2.0, 0.5)
     assert np.all(np.isfinite(loads))

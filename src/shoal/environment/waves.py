@@ -20,11 +20,16 @@ and Motion Control' 2nd ed., Sec. 10.2; MSS ``LIBRARY/environment/waveSpectrum.m
 **Components** (Fossen 2021 Ch. 10, the wave elevation as a sum of regular waves; MSS
 ``waveDirectionalSpectrum.m``): the sea is a sum of regular waves
 ``zeta = sum_i a_i cos(w_i t - k_i (x cos mu_i + y sin mu_i) + phi_i)`` with
-``a_i = sqrt(2 S(w_i) M(mu_i) dw dmu)``, a random frequency inside each of n_frequencies
-equal intervals (as MSS), deep-water wave number ``k = w^2 / g``, a random phase and, with
+``a_i = sqrt(2 E_i M(mu_i) dmu)``, a random frequency inside each of n_frequencies equal
+intervals (as MSS), deep-water wave number ``k = w^2 / g``, a random phase and, with
 spreading, the directions of n_directions equal intervals of [-pi/2, pi/2] about the mean,
 weighted by ``M(mu) ~ cos^(2s)(mu - mean)`` normalised so that ``sum M dmu = 1``. The default
 frequency band holds all but :data:`ENERGY_CUTOFF` of the spectrum's energy at each end.
+E_i is the spectrum's energy over interval i, the integral of S dw: Fossen's and MSS's
+``S(w_i) dw`` at the random frequency is the same as dw -> 0, but with a few frequencies it
+makes the sea's variance depend on where the frequencies fall (JONSWAP, gamma = 5, 30
+frequencies: m0 scatters by 9 % over seeds, from -28 % to +22 %); with E_i the realised
+variance is the band's energy for every seed.
 
 **First-order loads** (Froude-Krylov; Faltinsen 1990 'Sea loads on ships and offshore
 structures', Ch. 3): the undisturbed pressure ``p = rho g a e^(-k z) cos(theta - k_x xi -
@@ -459,6 +464,20 @@ class Waves:
         M /= M.sum() * dmu
         return self.direction + offset, M, dmu
 
+    def interval_energy(self) -> np.ndarray:
+        """The spectrum's energy integral S dw (m^2) over each of the n_frequencies equal
+        intervals of :meth:`frequency_range` (Simpson's rule, at least 16 panels an interval
+        and 4096 in all)."""
+        lo, hi = self.frequency_range()
+        nf = self.n_frequencies
+        m = max(16, 2 * math.ceil(2048 / nf))  # panels per interval (even)
+        w = lo + (hi - lo) / nf * (np.arange(nf)[:, None] + np.arange(m + 1)[None, :] / m)
+        S = self.spectrum_density(w)
+        h = (hi - lo) / (nf * m)
+        weights = np.ones(m + 1)
+        weights[1:-1:2], weights[2:-1:2] = 4.0, 2.0
+        return S @ weights * (h / 3.0)
+
     def components(self, rng: np.random.Generator) -> np.ndarray:
         """The seeded regular waves of one run, shape (n_frequencies * n_directions,
         WAVE_COMPONENT_SIZE), row ``i * n_directions + j`` for frequency i and direction j.
@@ -471,12 +490,12 @@ class Waves:
         nf = self.n_frequencies
         dw = (hi - lo) / nf
         omega = lo + (np.arange(nf) + rng.uniform(size=nf)) * dw
-        S = self.spectrum_density(omega)
+        energy = self.interval_energy()
         mu, M, dmu = self.directions()
         nd = len(mu)
         out = np.empty((nf * nd, WAVE_COMPONENT_SIZE))
         k = omega**2 / self.gravity
-        out[:, C_A] = np.sqrt(2.0 * np.outer(S * dw, M * dmu)).ravel()
+        out[:, C_A] = np.sqrt(2.0 * np.outer(energy, M * dmu)).ravel()
         out[:, C_OMEGA] = np.repeat(omega, nd)
         out[:, C_K] = np.repeat(k, nd)
         out[:, C_COS] = np.tile(np.cos(mu), nf)
