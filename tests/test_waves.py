@@ -469,7 +469,7 @@ def test_bad_field_raises_value_error_naming_it(case):
     [(dict(spectrum="jonswap", hs=2.0), "tp"), (dict(spectrum="ittc", tp=8.0), "hs"),
      (dict(spectrum="pierson-moskowitz"), "wind_speed"),
      (dict(spectrum="pierson-moskowitz", wind_speed=10.0, hs=2.0), "wind_speed"),
-     (dict(spectrum="pierson-moskowitz", wind_speed=81.0), "wind_speed"),
+     (dict(spectrum="pierson-moskowitz", wind_speed=37.6), "wind_speed"),
      (dict(spectrum="ittc", hs=2.0, tp=8.0, gamma=3.3), "gamma"),
      (dict(spectrum="jonswap", hs=2.0, tp=8.0, spreading=2.0), "n_directions"),
      (dict(hs=2.0, tp=8.0, spreading=2.0, n_directions=200, n_frequencies=2000), "n_frequencies"),
@@ -499,14 +499,21 @@ def test_spectrum_functions_reject_bad_arguments():
     steep=st.floats(0.005, 0.999 / 7),
     spreading=st.one_of(st.none(), st.floats(0.5, 100.0)),
     seed=st.integers(0, 2**32),
+    by_wind=st.booleans(),
 )
-def test_any_valid_sea_gives_finite_components_and_loads(spectrum, hs, steep, spreading, seed):
+def test_any_valid_sea_gives_finite_components_and_loads(
+    spectrum, hs, steep, spreading, seed, by_wind
+):
     tp = math.sqrt(hs / steep * 2 * math.pi / G)
     if tp > wm.MAX_TP:
         return
     nd = 1 if spreading is None else 7
-    waves = Waves(spectrum=spectrum, hs=hs, tp=tp, spreading=spreading, n_directions=nd,
+    sea = dict(hs=hs, tp=tp)
+    if by_wind:  # the fully developed sea of the wind that raises this hs
+        spectrum, sea = "pierson-moskowitz", dict(wind_speed=float(wm.wind_from_hs(hs)))
+    waves = Waves(spectrum=spectrum, **sea, spreading=spreading, n_directions=nd,
                   n_frequencies=12)  # fmt: skip
+    assert waves.significant_height == pytest.approx(hs)
     comps = waves.components(np.random.default_rng(seed))
     assert np.all(np.isfinite(comps)) and np.all(comps[:, wm.C_A] >= 0)
     # the band's energy, whatever the seed (JONSWAP's normalisation is within 2 %)

@@ -131,7 +131,6 @@ _HS_PER_V2G = 2.0 * math.sqrt(PM_A / PM_B)  # Hs = 4 sqrt(A / 4B) = 0.2093 V^2/g
 
 MAX_HS = 30.0  # m, above any sea measured
 MAX_TP = 60.0  # s
-MAX_WIND = 80.0  # m/s
 MAX_STEEPNESS = 1.0 / 7.0  # Hs / lambda_p: the breaking limit of a regular wave (Stokes)
 MAX_COMPONENTS = 20_000
 
@@ -336,9 +335,11 @@ class Waves:
                         "Waves.wind_speed fixes the whole Pierson-Moskowitz sea: remove "
                         "Waves.hs and Waves.tp, or remove Waves.wind_speed"
                     )
-                if self.wind_speed > MAX_WIND:
+                max_wind = float(wind_from_hs(MAX_HS, self.gravity))
+                if self.wind_speed > max_wind:
                     raise ValueError(
-                        f"Waves.wind_speed must be at most {MAX_WIND} m/s, got {self.wind_speed!r}"
+                        f"Waves.wind_speed must be at most {max_wind:.3g} m/s (a fully developed "
+                        f"sea of Hs = {MAX_HS} m), got {self.wind_speed!r}"
                     )
             elif self.hs is None:
                 raise ValueError(
