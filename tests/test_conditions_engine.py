@@ -361,3 +361,27 @@ def test_wind_from_starboard_pushes_the_vessel_to_port():
     tau, *_ = isherwood72(-math.pi / 2, 6.0, CYBERSHIP2_HULL)
     np.testing.assert_allclose(res.channel("tau_wind")[0, 0, 0], tau, rtol=1e-12, atol=1e-15)
     assert tau[1] < 0
+
+
+def test_wave_loads_in_the_loop_are_the_closed_form_at_the_vessels_pose():
+    """The engine's recorded first-order and drift loads equal the NumPy Froude-Krylov and
+    drift references at the recorded pose and time, for the run's seeded components; the
+    sea is the same for every run with the same seed."""
+    from shoal.environment.waves import Waves, froude_krylov_box, mean_drift
+    from shoal.model.geometry import CYBERSHIP2_HULL as H
+
+    waves = Waves(hs=0.03, tp=1.0, direction=0.4, n_frequencies=12)
+    cond = Conditions(waves=waves, seed=11)
+    res = simulate(_run(cond, tau_max=3.0), dataclasses.replace(_OPT, t_end=6.0))
+    comps = waves.components(np.random.default_rng([11, 3]))  # the engine's stream
+    eta = res.channel("eta")[0, :, 0]
+    rho_g = waves.water_density * waves.gravity
+    for k in (0, 17, 60, len(res.time) - 1):
+        x1 = froude_krylov_box(comps, H.length, H.beam, H.draft, res.time[k], eta[k, 0],
+                               eta[k, 1], eta[k, 2], rho_g)  # fmt: skip
+        d = mean_drift(comps, H.length, H.beam, H.draft, eta[k, 2], rho_g)
+        np.testing.assert_allclose(res.channel("tau_wave")[0, k, 0], np.ravel(x1), rtol=1e-9,
+                                   atol=1e-12)  # fmt: skip
+        np.testing.assert_allclose(res.channel("tau_drift")[0, k, 0], np.ravel(d), rtol=1e-5,
+                                   atol=1e-9)  # fmt: skip
+    assert np.abs(res.channel("tau_wave")[0, :, 0]).max() > 0.1

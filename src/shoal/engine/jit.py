@@ -38,7 +38,6 @@ _KERNEL_MODULES = (
     "engine/codegen.py",
     "engine/world.py",
     "engine/rng.py",
-    "engine/_standins.py",
     "environment/wind.py",
     "environment/waves.py",
 )  # fmt: skip

@@ -22,15 +22,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from shoal.engine._standins import (  # TEMPORARY
-    WAVE_COMPONENT_SIZE,
-    WAVE_VESSEL_SIZE,
-    wave_load,
-    wave_vector,
-)
 from shoal.engine.jit import kernel
 from shoal.engine.options import HELD_SIZE, Run, SimulationOptions, step_count
 from shoal.engine.rng import key_parts, normal, stream_keys
+from shoal.environment.waves import WAVE_COMPONENT_SIZE, WAVE_VESSEL_SIZE, wave_load, wave_vector
 from shoal.environment.wind import WIND_SIZE, wind_load, wind_vector
 
 __all__ = ["pack_world", "WORLD_HELD_SIZE", "WORLD_NX"]
