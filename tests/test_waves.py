@@ -521,3 +521,16 @@ def test_any_valid_sea_gives_finite_components_and_loads(
     assert energy == pytest.approx((1 - 2 * wm.ENERGY_CUTOFF) * hs**2 / 16, rel=0.02)
     loads = wm.wave_load(wm.wave_vector(waves, CYBERSHIP2_HULL), comps, 3.0, 1.0, 2.0, 0.5)
     assert np.all(np.isfinite(loads))
+
+
+def test_vessel_components_give_the_same_loads():
+    """The engine's per-vessel columns (depth factor and drift, computed once) give the loads
+    computed in every call, to rounding."""
+    waves = wm.Waves(hs=0.04, tp=1.1, direction=0.3, spreading=2.0, n_directions=3)
+    comps = waves.components(np.random.default_rng(4))
+    wv = wm.wave_vector(waves, CYBERSHIP2_HULL)
+    own = wm.vessel_components(comps, wv)
+    for t, x, y, psi in ((0.0, 0.0, 0.0, 0.0), (3.3, 1.5, -2.0, 2.1), (10.0, -4.0, 7.0, -1.0)):
+        a = wm.wave_load(wv, comps, t, x, y, psi)
+        b = wm.wave_load(wv, own, t, x, y, psi)
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-14)

@@ -156,7 +156,7 @@ _ADVANCE_SIGNATURE = types.void(
     _ARR2,  # fail (R, 9): t, vessel, eta, nu, status
     _ARR3,  # world (R, V, WORLD_SIZE)
     _ARR3,  # series (R, G, 4): current and wind on a grid
-    _ARR3,  # comps (R, C, WAVE_COMPONENT_SIZE): wave components
+    _ARR4,  # comps (R, V, C, VESSEL_COMPONENT_SIZE): wave components, per vessel
     _ARR4,  # hist (R, V, L, NX)
 )
 
@@ -222,7 +222,7 @@ def _time_terms(vd, sv, t):
 def _vessel_view(rd, scr, v):
     """Vessel v's data (vd) and scratch (sv) from its run's (rd) and the run's scratch."""
     vd = (rd[0][v], rd[1][v], rd[2][v], rd[3][v], rd[4][v], rd[5], rd[6], rd[7], rd[8], rd[9],
-          rd[10][v], rd[11], rd[12])  # fmt: skip
+          rd[10][v], rd[11], rd[12][v])  # fmt: skip
     sv = (scr[0], scr[1][v], scr[2], scr[3], scr[4], scr[5][v], scr[6][v : v + 1], scr[7][v],
           scr[8])  # fmt: skip
     return vd, sv

@@ -291,7 +291,7 @@ def simulate(
             else:
                 wv = np.zeros((len(grp), n_v, 1))
                 series = np.zeros((len(grp), 2, 4))
-                comps = np.zeros((len(grp), 1, 1))
+                comps = np.zeros((len(grp), n_v, 1, 1))
                 xp = np.empty((len(grp), n_v, 6))
                 held = np.zeros((len(grp), n_v, HELD_SIZE))
                 hist = np.zeros((len(grp), n_v, 1, 6))

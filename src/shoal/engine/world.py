@@ -8,7 +8,8 @@ Arrays (per batch of R runs of V vessels):
   noise key, the actuators' constants, the wind's and the waves' vectors;
 - ``series`` (R, G, 4): the current (north, east, m/s) and the wind (speed m/s, direction
   rad) on a uniform grid of ``series_interval`` from t = 0, interpolated linearly;
-- ``comps`` (R, C, WAVE_COMPONENT_SIZE): the sea's wave components (zero rows pad);
+- ``comps`` (R, V, C, VESSEL_COMPONENT_SIZE): the sea's wave components with each vessel's
+  own factors (:func:`shoal.environment.waves.vessel_components`; zero rows pad);
 - ``hist`` (R, V, L, NX): the last L true states (sensor latency), a ring buffer.
 
 The sensor part of ``held`` (after the HELD_SIZE sampled-control values) holds each
@@ -25,7 +26,13 @@ import numpy as np
 from shoal.engine.jit import kernel
 from shoal.engine.options import HELD_SIZE, Run, SimulationOptions, step_count
 from shoal.engine.rng import key_parts, normal, stream_keys
-from shoal.environment.waves import WAVE_COMPONENT_SIZE, WAVE_VESSEL_SIZE, wave_load, wave_vector
+from shoal.environment.waves import (
+    VESSEL_COMPONENT_SIZE,
+    WAVE_VESSEL_SIZE,
+    vessel_components,
+    wave_load,
+    wave_vector,
+)
 from shoal.environment.wind import WIND_SIZE, wind_load, wind_vector
 
 __all__ = ["pack_world", "WORLD_HELD_SIZE", "WORLD_NX"]
@@ -103,12 +110,16 @@ def pack_world(grp: Sequence[Run], options: SimulationOptions):
             for v in range(n_v):
                 world[k, v, W_WINDV : W_WINDV + WIND_SIZE] = wind_vector(c.wind, hulls[v])
         if c.waves is not None:
-            comp_list.append(c.waves.components(np.random.default_rng([c.seed, 3])))
+            sea = c.waves.components(np.random.default_rng([c.seed, 3]))
             world[k, :, W_WAVES] = 1.0
+            own = []
             for v in range(n_v):
-                world[k, v, W_WAVEV : W_WAVEV + WAVE_VESSEL_SIZE] = wave_vector(c.waves, hulls[v])
+                wv = wave_vector(c.waves, hulls[v])
+                world[k, v, W_WAVEV : W_WAVEV + WAVE_VESSEL_SIZE] = wv
+                own.append(vessel_components(sea, wv))
+            comp_list.append(np.stack(own))
         else:
-            comp_list.append(np.zeros((0, WAVE_COMPONENT_SIZE)))
+            comp_list.append(np.zeros((n_v, 0, VESSEL_COMPONENT_SIZE)))
         world[k, :, W_H] = c.series_interval
         world[k, :, W_NG] = len(t_grid)
         keys = stream_keys(c.seed, 4, n=n_v)
@@ -147,10 +158,10 @@ def pack_world(grp: Sequence[Run], options: SimulationOptions):
             world[k, :, W_DEAD : W_DEAD + 3] = a.dead_band
         else:
             world[k, :, W_RATE : W_RATE + 3] = np.inf
-    n_c = max(1, max(len(cl) for cl in comp_list))
-    comps = np.zeros((n_r, n_c, WAVE_COMPONENT_SIZE))
+    n_c = max(1, max(cl.shape[1] for cl in comp_list))
+    comps = np.zeros((n_r, n_v, n_c, VESSEL_COMPONENT_SIZE))
     for k, cl in enumerate(comp_list):
-        comps[k, : len(cl)] = cl
+        comps[k, :, : cl.shape[1]] = cl
     return world, series, comps, hist_len
 
 

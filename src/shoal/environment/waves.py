@@ -105,6 +105,8 @@ __all__ = [
     "wave_vector",
     "wave_load",
     "WAVE_COMPONENT_SIZE",
+    "VESSEL_COMPONENT_SIZE",
+    "vessel_components",
     "WAVE_VESSEL_SIZE",
 ]
 
@@ -113,6 +115,8 @@ SPECTRA = ("jonswap", "pierson-moskowitz", "ittc")
 # Columns of the components array (one row per regular wave).
 C_A, C_OMEGA, C_K, C_COS, C_SIN, C_PHASE, C_KCOS, C_KSIN = range(8)
 WAVE_COMPONENT_SIZE = 8
+C_AMP, C_DRIFT = 8, 9  # a vessel's own factors (see vessel_components)
+VESSEL_COMPONENT_SIZE = 10
 """Columns: amplitude a (m), frequency w (rad/s), wave number k (rad/m), cos mu, sin mu
 (mu the direction travelled towards), phase (rad), k cos mu and k sin mu (rad/m)."""
 
@@ -611,6 +615,23 @@ def wave_vector(waves: Waves, hull) -> np.ndarray:
     return out
 
 
+def vessel_components(comps: np.ndarray, wv: np.ndarray) -> np.ndarray:
+    """The run's components with two columns of one vessel's factors that do not depend on
+    its state, shape (n, VESSEL_COMPONENT_SIZE): C_AMP = rho g a (1 - e^(-kT)) / k (the
+    Froude-Krylov depth factor) and C_DRIFT = rho g a^2 R^2(kT) / 2 (the drift per metre of
+    side), so that :func:`wave_load` evaluates neither in every stage. Padding rows stay 0."""
+    out = np.zeros((len(comps), VESSEL_COMPONENT_SIZE))
+    out[:, :WAVE_COMPONENT_SIZE] = comps
+    live = comps[:, C_A] != 0.0
+    a = comps[live, C_A]
+    k = comps[live, C_K]
+    rho_g, draft = wv[W_RHO_G], wv[W_DRAFT]
+    out[live, C_AMP] = rho_g * a * (-np.expm1(-k * draft) / k)
+    out[live, C_DRIFT] = [0.5 * rho_g * ai * ai * _reflection2(ki * draft)
+                          for ai, ki in zip(a, k, strict=True)]  # fmt: skip
+    return out
+
+
 @kernel
 def _sinc_d(u):
     """(sin u / u, (u cos u - sin u) / u^2), series below |u| = 0.05 (no 0/0)."""
@@ -675,7 +696,8 @@ def wave_load(wv, comps, t, x, y, psi):
     """First-order Froude-Krylov and mean drift loads of the waves on one vessel:
     ``(X1, Y1, N1, Xd, Yd, Nd)`` (N, N, N m, N, N, N m) in the body frame, for the vessel's
     wave vector ``wv`` (:func:`wave_vector`), the run's components ``comps`` (rows with
-    amplitude 0 are padding), time t (s), earth position (x, y) (m) and heading psi (rad).
+    amplitude 0 are padding; with the columns of :func:`vessel_components`, their factors are
+    read, not computed), time t (s), earth position (x, y) (m) and heading psi (rad).
     Formulas in the module docstring; no allocation."""
     L = wv[W_LENGTH]
     B = wv[W_BEAM]
@@ -689,6 +711,7 @@ def wave_load(wv, comps, t, x, y, psi):
     N1 = 0.0
     Xd = 0.0
     Yd = 0.0
+    own = comps.shape[1] > C_DRIFT
     for i in range(comps.shape[0]):
         a = comps[i, C_A]
         if a == 0.0:
@@ -702,13 +725,13 @@ def wave_load(wv, comps, t, x, y, psi):
         th = comps[i, C_OMEGA] * t - comps[i, C_KCOS] * x - comps[i, C_KSIN] * y + comps[i, C_PHASE]
         fx, dfx = _sinc_d(0.5 * k * cb * L)
         fy, dfy = _sinc_d(0.5 * k * sb * B)
-        amp = rho_g * a * (-math.expm1(-k * T) / k)
+        amp = comps[i, C_AMP] if own else rho_g * a * (-math.expm1(-k * T) / k)
         g = amp * L * B * k * fx * fy * math.sin(th)
         X1 -= g * cb
         Y1 -= g * sb
         N1 += amp * 0.5 * L * B * k * math.cos(th) * (B * cb * fx * dfy - L * sb * fy * dfx)
         if drift:
-            q = 0.5 * rho_g * a * a * _reflection2(k * T)
+            q = comps[i, C_DRIFT] if own else 0.5 * rho_g * a * a * _reflection2(k * T)
             Xd += q * B * cb * abs(cb)
             Yd += q * L * sb * abs(sb)
     return X1, Y1, N1, Xd, Yd, 0.0
