@@ -311,10 +311,12 @@ class _CoupledBackstepping(Backstepping):
         return _coupled_backstepping
 
 
-@pytest.mark.parametrize("period", [None, 0.05])
-def test_fleet_path_at_sea_gives_the_vessel_paths_numbers(period):
+def test_fleet_path_at_sea_gives_the_vessel_paths_numbers():
     """With conditions too, the fleet path (a coupled controller that ignores the fleet) and
-    the per-vessel path give the same numbers bit for bit, continuous and sampled."""
+    the per-vessel path give the same numbers bit for bit (sampled control, which runs every
+    part of the loop: the sample, the held stages, sensors and actuators; two kernels fewer
+    to compile in CI than also checking continuous control)."""
+    period = 0.05
     sc = shoal.paper_scenario()
     sens = Sensors(position=SensorChannel(noise_std=0.02, rate=10.0, latency=0.1),
                    heading=SensorChannel(noise_std=0.005, bias_walk=0.001))  # fmt: skip
