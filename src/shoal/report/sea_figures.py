@@ -126,6 +126,70 @@ def sea_figures(results: Results, scheme: str):
     return builds
 
 
+def _sea(results: Results):
+    """(Waves, seed) of the results' scenario, from its provenance; None without waves."""
+    from shoal.environment.waves import Waves
+
+    cond = (results.provenance.get("scenario") or {}).get("conditions") or {}
+    spec = cond.get("waves")
+    if not spec:
+        return None
+    return Waves(**spec), int(cond.get("seed", 0))
+
+
 def _sea_state_builder(results: Results):
     """The sea-state figure's builder, when the scenario has waves (None otherwise)."""
-    return None
+    sea = _sea(results)
+    if sea is None:
+        return None
+    return lambda: _fig_sea_state(results, *sea)
+
+
+def _fig_sea_state(results: Results, waves, seed: int) -> FigureOut:
+    from shoal.environment.waves import C_A, C_OMEGA, elevation
+
+    comps = waves.components(np.random.default_rng([seed, 3]))  # the engine's stream
+    w_lo, w_hi = waves.frequency_range()
+    omega = np.linspace(0.5 * w_lo, 1.3 * w_hi, 600)
+    spec = waves.spectrum_density(omega)
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(13, 4.2), layout="constrained",
+                                   gridspec_kw={"width_ratios": [1, 1.6]})  # fmt: skip
+    ax1.plot(omega, spec, color="k", lw=1.2, label=f"{waves.spectrum} spectrum")
+    live = comps[:, C_A] > 0
+    ax1.vlines(comps[live, C_OMEGA], 0, waves.spectrum_density(comps[live, C_OMEGA]),
+               color="#1f77b4", lw=0.7, alpha=0.7, label="components (seeded)")  # fmt: skip
+    wp = waves.peak_frequency
+    ax1.axvline(wp, color="#b22222", ls="--", lw=0.9, label=f"peak {wp:.3g} rad/s")
+    ax1.set_xlabel("omega (rad/s)")
+    ax1.set_ylabel("S(omega) (m^2 s)")
+    ax1.grid(alpha=0.3)
+    ax1.legend(fontsize=8, frameon=False)
+    t = results.dataset.time.values
+    zeta0 = elevation(comps, t, 0.0, 0.0)
+    ax2.plot(t, zeta0, color="k", lw=0.6, label="at the origin")
+    scheme = results.dataset.scheme.values.tolist()[0]
+    eta = _var(results, "eta", scheme)[:, 0]
+    if np.isfinite(eta[:, 0]).all():
+        zeta1 = np.array([elevation(comps, np.array([ti]), xi, yi)[0]
+                          for ti, xi, yi in zip(t, eta[:, 0], eta[:, 1], strict=True)])  # fmt: skip
+        ax2.plot(t, zeta1, color="#1f77b4", lw=0.6, alpha=0.8,
+                 label=f"under vessel 1 ({scheme}, encounter)")  # fmt: skip
+    hs = waves.significant_height
+    for sign in (1, -1):
+        ax2.axhline(sign * hs / 2, color="#b22222", ls="--", lw=0.8,
+                    label="+-Hs/2" if sign > 0 else None)  # fmt: skip
+    m0 = float(np.var(zeta0))
+    ax2.set_title(f"realised: 4 sqrt(m0) = {4 * np.sqrt(m0):.3g} m against Hs = {hs:.3g} m",
+                  fontsize=10)  # fmt: skip
+    ax2.set_xlabel("time (s)")
+    ax2.set_ylabel("elevation zeta (m)")
+    ax2.grid(alpha=0.3)
+    ax2.legend(fontsize=8, frameon=False, loc="upper right")
+    title = f"Sea state: {waves.spectrum}, Hs = {hs:.3g} m, peak period {2 * np.pi / wp:.3g} s"
+    _finish(fig, title)
+    caption = (
+        "Fig. 16: left, the wave spectrum and the frequencies of the run's seeded components "
+        "(one random frequency in each interval); right, the realised elevation at the origin "
+        "and under vessel 1 as it moves (its encounter frequency), against +-Hs/2."
+    )
+    return FigureOut("16", "fig16_sea_state", title, caption, fig)
