@@ -23,6 +23,7 @@ from shoal.control.saturation import SaturationKind
 from shoal.engine.options import Run, SimulationOptions
 from shoal.engine.simulation import BatchResult, simulate
 from shoal.guidance.path import Line, Path, paper_u_path
+from shoal.model.conditions import Conditions
 from shoal.model.disturbances import PAPER_DISTURBANCE, DisturbanceModel
 from shoal.model.vessel import CYBERSHIP2_FU2021, CbarReading, VesselParameters
 
@@ -127,6 +128,9 @@ class Scenario:
         choices: the modelling choices the numbers depend on (for reports).
         reference: a :class:`shoal.report.metrics.Reference` to compare the results with
             (the paper's Table 3 and claim checks for the paper), or None.
+        conditions: the sea, sensors, actuators and hulls of every run
+            (:class:`shoal.model.conditions.Conditions`), or None: the paper's idealised
+            world (exact measurements, the clip only, the disturbance model alone).
     """
 
     name: str
@@ -138,6 +142,7 @@ class Scenario:
     description: str = ""
     choices: dict = field(default_factory=dict)
     reference: Any = None
+    conditions: Conditions | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "vessels", tuple(self.vessels))
@@ -166,6 +171,7 @@ class Scenario:
             disturbance=[v.disturbance for v in vs],
             cbar=self.cbar,
             label=scheme.name,
+            conditions=self.conditions,
         )
 
     def runs(self) -> list[Run]:
@@ -301,7 +307,7 @@ def describe_scenario(scenario: Scenario) -> dict:
         }
 
     path = scenario.path
-    return {
+    out = {
         "name": scenario.name,
         "description": scenario.description,
         "vessels": [vessel(v) for v in scenario.vessels],
@@ -324,6 +330,31 @@ def describe_scenario(scenario: Scenario) -> dict:
         "choices": scenario.choices,
         "reference": scenario.reference.describe() if scenario.reference is not None else None,
     }
+    # only where there are conditions: the paper's description (and its hash) stays as it was
+    if scenario.conditions is not None:
+        out["conditions"] = describe_conditions(scenario.conditions)
+    return out
+
+
+def describe_conditions(conditions: Conditions) -> dict:
+    """Every field of ``conditions`` (sea, sensors, actuators, hulls, seed), as JSON data.
+
+    Two scenarios whose seas differ in any value describe differently. No limit (inf, e.g.
+    an actuator without a rate limit) is written as None (null), as strict JSON has no
+    Infinity.
+    """
+    from dataclasses import fields, is_dataclass
+
+    def plain(x):
+        if is_dataclass(x) and not isinstance(x, type):
+            return {f.name: plain(getattr(x, f.name)) for f in fields(x)}
+        if isinstance(x, list | tuple):
+            return [plain(v) for v in x]
+        if isinstance(x, float) and not math.isfinite(x):
+            return None
+        return x
+
+    return plain(conditions)
 
 
 def run_scenario(scenario: Scenario) -> BatchResult:

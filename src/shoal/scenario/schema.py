@@ -5,6 +5,7 @@ expected.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 import re
@@ -25,6 +26,9 @@ from pydantic import (
     field_validator,
 )
 
+from shoal.environment import waves as _waves
+from shoal.environment import wind as _wind
+from shoal.environment.current import Current
 from shoal.guidance.path import (
     MAX_LENGTH,
     MAX_SPEED,
@@ -32,7 +36,10 @@ from shoal.guidance.path import (
     MIN_RADIUS,
     MIN_SPEED,
 )
+from shoal.model.conditions import Conditions
 from shoal.model.disturbances import MONOMIALS
+from shoal.model.geometry import CYBERSHIP2_HULL, Hull
+from shoal.model.sensors import SensorChannel
 from shoal.model.vessel import (
     PARAMETER_SETS,
 )
@@ -365,6 +372,197 @@ DisturbanceRef = _either(
 )
 
 
+# ---------------------------------------------------------------------------
+# The sea, the sensors, the actuators and the hull (shoal.model.conditions)
+# ---------------------------------------------------------------------------
+
+
+def _default(cls, name: str) -> Any:
+    """The default of the dataclass field ``cls.name``: the file's default is the model's."""
+    f = next(f for f in dataclasses.fields(cls) if f.name == name)
+    return f.default_factory() if f.default is dataclasses.MISSING else f.default
+
+
+# directions (rad) are bounded like the dataclasses' (|angle| <= 100 rad)
+Direction = _bounded(ge=-100.0, le=100.0)
+_Std = NonNegative
+_MAX_COUNT = 10**9
+
+
+def _none_word(value: Any) -> Any:
+    """The word "none" (any case) stands for no value (TOML has no null)."""
+    return None if isinstance(value, str) and value.strip().lower() == "none" else value
+
+
+class CurrentSpec(_Model):
+    """[environment.current]: a uniform current (:class:`shoal.environment.current.Current`):
+    speed (m/s), direction it flows towards (rad from north towards east, e.g. "30 deg"), and
+    the slow variation of speed and direction (standard deviations, correlation times (s),
+    limits; none: constant)."""
+
+    speed: NonNegative = Field(description="the current's mean speed (m/s)")
+    direction: Direction = _default(Current, "direction")
+    speed_std: _Std = _default(Current, "speed_std")
+    speed_time_constant: Positive = _default(Current, "speed_time_constant")
+    speed_limit: Positive | None = _default(Current, "speed_limit")
+    direction_std: _Std = _default(Current, "direction_std")
+    direction_time_constant: Positive = _default(Current, "direction_time_constant")
+    direction_limit: Positive | None = _default(Current, "direction_limit")
+
+
+_Wind = _wind.Wind
+
+
+class WindSpec(_Model):
+    """[environment.wind]: the wind at 10 m (:class:`shoal.environment.wind.Wind`): mean speed
+    (m/s), the direction the air moves towards (rad; a wind from the north has direction
+    "180 deg"), gusts ("harris", "norsok" or "none"), slow variation, load coefficients."""
+
+    speed: NonNegative = Field(description="the mean wind speed U_10 (m/s)")
+    direction: Direction = _default(_Wind, "direction")
+    gust: Annotated[
+        Literal[_wind.GUST_SPECTRA] | None,  # type: ignore[valid-type]
+        BeforeValidator(_none_word),
+    ] = _default(_Wind, "gust")
+    gust_components: Annotated[int, Field(strict=True, ge=1, le=10_000)] = _default(
+        _Wind, "gust_components"
+    )
+    slow_speed_std: _Std = _default(_Wind, "slow_speed_std")
+    slow_speed_time_constant: Positive = _default(_Wind, "slow_speed_time_constant")
+    slow_direction_std: _Std = _default(_Wind, "slow_direction_std")
+    slow_direction_time_constant: Positive = _default(_Wind, "slow_direction_time_constant")
+    coefficients: Literal[_wind.COEFFICIENTS] = _default(_Wind, "coefficients")  # type: ignore[valid-type]
+    blendermann_type: Annotated[str, Field(min_length=1, max_length=80)] = _default(
+        _Wind, "blendermann_type"
+    )
+    air_density: Positive = _default(_Wind, "air_density")
+
+
+_Waves = _waves.Waves
+
+
+class WavesSpec(_Model):
+    """[environment.waves]: an irregular sea (:class:`shoal.environment.waves.Waves`): the
+    spectrum with hs (m) and tp (s) (or, for "pierson-moskowitz", wind_speed (m/s)), the
+    direction the waves travel towards (rad), spreading, components, mean drift."""
+
+    spectrum: Literal[_waves.SPECTRA] = _default(_Waves, "spectrum")  # type: ignore[valid-type]
+    hs: Positive | None = _default(_Waves, "hs")
+    tp: Positive | None = _default(_Waves, "tp")
+    wind_speed: Positive | None = _default(_Waves, "wind_speed")
+    gamma: Positive | None = _default(_Waves, "gamma")
+    direction: Direction = _default(_Waves, "direction")
+    spreading: Positive | None = _default(_Waves, "spreading")
+    n_frequencies: Annotated[int, Field(strict=True, ge=1, le=2000)] = _default(
+        _Waves, "n_frequencies"
+    )
+    n_directions: Annotated[int, Field(strict=True, ge=1, le=200)] = _default(
+        _Waves, "n_directions"
+    )
+    drift: Annotated[bool, Field(strict=True)] = _default(_Waves, "drift")
+    water_density: Positive = _default(_Waves, "water_density")
+    gravity: Positive = _default(_Waves, "gravity")
+
+
+SEED_FROM_SAMPLE = "sample"
+"""``environment.seed = "sample"`` in a sweep's [set]: each Monte-Carlo sample its own sea."""
+
+
+def _seed_in(value: Any) -> Any:
+    if value == SEED_FROM_SAMPLE:
+        raise ValueError(
+            "'sample' takes each Monte-Carlo sample's own sea, in a sweep file's [set] only "
+            '("environment.seed" = "sample"); in a scenario file give a whole number >= 0'
+        )
+    return value
+
+
+class EnvironmentSpec(_Model):
+    """[environment]: the sea (current, wind, waves), the seed of every random part (sea and
+    sensor noise) and the grid interval (s) of the current's and wind's time series."""
+
+    seed: Annotated[int, BeforeValidator(_seed_in), Field(strict=True, ge=0, lt=2**63)] = 0
+    series_interval: Positive = _default(Conditions, "series_interval")
+    current: CurrentSpec | None = None
+    wind: WindSpec | None = None
+    waves: WavesSpec | None = None
+
+
+class SensorSpec(_Model):
+    """One instrument (:class:`shoal.model.sensors.SensorChannel`): white-noise standard
+    deviation and bias random walk (its units, per sqrt(s)), rate (Hz; omitted: every step)
+    and latency (s). 1 / rate and latency must be whole numbers of simulation.dt."""
+
+    noise_std: NonNegative = _default(SensorChannel, "noise_std")
+    bias_walk: NonNegative = _default(SensorChannel, "bias_walk")
+    rate: Positive | None = _default(SensorChannel, "rate")
+    latency: NonNegative = _default(SensorChannel, "latency")
+
+
+class SensorsSpec(_Model):
+    """[sensors.*]: GNSS position (m), heading (rad), GNSS velocity (m/s), gyro yaw rate (rad/s);
+    an instrument left out measures exactly."""
+
+    position: SensorSpec | None = None
+    heading: SensorSpec | None = None
+    velocity: SensorSpec | None = None
+    yaw_rate: SensorSpec | None = None
+
+
+NoneOrPositive = Annotated[
+    Positive | Literal["none"],
+    BeforeValidator(lambda v: "none" if _none_word(v) is None else v),
+]
+
+
+class ActuatorsSpec(_Model):
+    """[actuators]: per channel (a number, or [surge, sway, yaw]): the lag time_constant (s;
+    0: none), rate_limit (N/s, N/s, N m/s; "none": no limit; needs a lag) and dead_band
+    (N, N, N m)."""
+
+    time_constant: Annotated[
+        tuple[NonNegative, NonNegative, NonNegative], BeforeValidator(_triple_in)
+    ] = (0.0, 0.0, 0.0)
+    rate_limit: Annotated[
+        tuple[NoneOrPositive, NoneOrPositive, NoneOrPositive], BeforeValidator(_triple_in)
+    ] = ("none", "none", "none")
+    dead_band: Annotated[
+        tuple[NonNegative, NonNegative, NonNegative], BeforeValidator(_triple_in)
+    ] = (0.0, 0.0, 0.0)
+
+
+class HullSpec(_Model):
+    """A hull given as values (:class:`shoal.model.geometry.Hull`; m, m^2)."""
+
+    length: Positive = Field(description="length overall L_oa (m)")
+    beam: Positive = Field(description="beam B (m)")
+    draft: Positive = Field(description="draft T (m)")
+    frontal_area: Positive = Field(description="frontal projected area above water (m^2)")
+    lateral_area: Positive = Field(description="lateral projected area above water (m^2)")
+    superstructure_area: NonNegative = _default(Hull, "superstructure_area")
+    lateral_perimeter: NonNegative = _default(Hull, "lateral_perimeter")
+    lateral_centroid: NonNegative = _default(Hull, "lateral_centroid")
+    masts: Annotated[int, Field(strict=True, ge=0, le=1000)] = _default(Hull, "masts")
+    centroid_height: NonNegative = _default(Hull, "centroid_height")
+    centroid_offset: Num = _default(Hull, "centroid_offset")
+    source: Annotated[str, Field(max_length=2000)] = "given in the scenario file"
+
+
+HULLS = {"cybership2": CYBERSHIP2_HULL}
+"""The hulls a scenario file may name (``[fleet] hull = "cybership2"``)."""
+HULL_NAMES = tuple(HULLS)
+
+HullRef = _either(
+    ("~name", str),
+    ("~table", HullSpec),
+    test=_tag_str_or_table,
+    message=(
+        f"expected the name of a hull ({', '.join(HULL_NAMES)}) or a table of length, beam, "
+        "draft, frontal_area, lateral_area (and the optional Hull fields)"
+    ),
+)
+
+
 class FleetSpec(_Model):
     """Defaults for every vessel; a vessel's own table overrides them."""
 
@@ -374,6 +572,8 @@ class FleetSpec(_Model):
     tau_max: PosTriple = (10.0, 10.0, 5.0)
     nu0: Vec3 = (0.0, 0.0, 0.0)
     disturbance: DisturbanceRef = "paper"
+    # the geometry wind and wave loads need; given: the scenario has conditions
+    hull: HullRef | None = None
 
 
 class VesselSpec(_Model):
@@ -388,6 +588,7 @@ class VesselSpec(_Model):
     plant: ParameterRef | None = None
     tau_max: PosTriple | None = None
     disturbance: DisturbanceRef | None = None
+    hull: HullRef | None = None
 
 
 class FormationSpec(_Model):
@@ -566,6 +767,11 @@ class ScenarioFile(_Model):
     controller: ControllerSpec = ControllerSpec()
     sc: ScSpec = ScSpec()
     reference: ReferenceSpec | None = None
+    # the sea, the instruments and the thrusters (shoal.model.conditions); none of them
+    # given: the paper's idealised world (Scenario.conditions is None)
+    environment: EnvironmentSpec | None = None
+    sensors: SensorsSpec | None = None
+    actuators: ActuatorsSpec | None = None
 
 
 # ---------------------------------------------------------------------------
