@@ -13,6 +13,7 @@ import numpy as np
 from shoal.scenario.schema import ScenarioFileError
 from shoal.study.design import Parameter, Sweep, _case_data
 from shoal.study.paths import _PathError, resolve_data
+from shoal.study.sampling import sample_seed
 from shoal.study.spec import SweepFileError, _q
 
 __all__ = [
@@ -101,7 +102,8 @@ def _check_cases(sweep: Sweep, max_problems: int = 5) -> None:
     for case in cases:
         values = sweep.design_values(case)
         try:
-            data = _case_data(sweep.base, assignments, values)
+            seed = sample_seed(sweep.seed, case % sweep.samples)
+            data = _case_data(sweep.base, assignments, values, sample_seed=seed)
             scenario = resolve_data(data, sweep.scenario_source)
         except (_PathError, ScenarioFileError) as exc:
             bad += 1

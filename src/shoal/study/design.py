@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from shoal.study.paths import Trail, _is_number, apply_value, resolve_data
+from shoal.study.paths import Trail, _is_number, apply_value, resolve_data, seed_from_sample
 from shoal.study.sampling import _ndtr, _ndtri, _pcg64_uniforms, sample_seed, sample_seeds
 from shoal.study.spec import SweepFile
 
@@ -227,7 +227,13 @@ class Sweep:
 
     def case_data(self, case: int) -> dict:
         """The scenario data of case ``case``: the base with the case's values applied."""
-        return _case_data(self.base, self._assignments(), self.design_values(case))
+        sample = case % self.samples
+        return _case_data(
+            self.base,
+            self._assignments(),
+            self.design_values(case),
+            sample_seed=sample_seed(self.seed, sample),
+        )
 
     def scenario(self, case: int):
         """The :class:`shoal.Scenario` of case ``case``."""
@@ -289,9 +295,14 @@ class Sweep:
         }
 
 
-def _case_data(base: dict, assignments: Sequence, values: Mapping[str, Any]) -> dict:
+def _case_data(
+    base: dict, assignments: Sequence, values: Mapping[str, Any], *, sample_seed: int
+) -> dict:
+    """A case's scenario data: the base with its values applied; ``sample_seed``, the seed
+    of the case's sample, gives its sea where the sweep sets ``environment.seed = "sample"``."""
     data = copy.deepcopy(base)
     for name, leaves, operation in assignments:
         apply_value(data, leaves, values[name], operation)
+    seed_from_sample(data, sample_seed)
     data.setdefault("simulation", {})["record_interval"] = 0.0
     return data

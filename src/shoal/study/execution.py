@@ -127,7 +127,8 @@ def run_chunk(task: ChunkTask):
     for case, point, sample, seed, values in task.cases:
         vals = dict(zip(names, values, strict=True))
         try:  # load_sweep resolved only some cases: this one may be bad
-            scenario = resolve_data(_case_data(task.base, task.assignments, vals), task.source)
+            data = _case_data(task.base, task.assignments, vals, sample_seed=seed)
+            scenario = resolve_data(data, task.source)
         except (ScenarioFileError, _PathError) as exc:
             raise _bad_case(task, case, point, sample, vals, exc) from None
         by_case[case] = (point, sample, seed, vals, scenario)

@@ -15,9 +15,16 @@ from pydantic import (
 )
 
 from shoal.model.disturbances import MONOMIALS, NO_DISTURBANCE, PAPER_DISTURBANCE, DisturbanceModel
+from shoal.model.geometry import CYBERSHIP2_HULL, Hull
 from shoal.model.vessel import PARAMETER_SETS, VesselParameters
 from shoal.scenario.files import parse_scenario, resolve
-from shoal.scenario.schema import ScenarioFile, ScenarioFileError, parse_quantity
+from shoal.scenario.schema import (
+    HULLS,
+    SEED_FROM_SAMPLE,
+    ScenarioFile,
+    ScenarioFileError,
+    parse_quantity,
+)
 from shoal.scenario.toml import to_toml
 from shoal.study.spec import _q
 
@@ -87,6 +94,13 @@ def disturbance_table(model: DisturbanceModel) -> dict:
     return {"tau_g": terms(model.g), "tau_d": terms(model.d), "sines": sines}
 
 
+def hull_table(hull: Hull) -> dict:
+    """A :class:`~shoal.model.geometry.Hull` as a scenario-file hull table."""
+    from dataclasses import asdict
+
+    return asdict(hull)
+
+
 _NAMED_DISTURBANCES = {"paper": PAPER_DISTURBANCE, "none": NO_DISTURBANCE}
 
 
@@ -127,7 +141,13 @@ class _Tree:
                     return disturbance_table(vessel.disturbance)
                 fleet = self.data.get("fleet")
                 if isinstance(fleet, dict) and key in fleet:
-                    return copy.deepcopy(fleet[key])
+                    return copy.deepcopy(self._expand(("fleet", key), fleet[key], next_token))
+            if (
+                trail[-1:] == ("hull",)
+                and next_token is not None
+                and (trail[:1] == ("fleet",) or len(trail) == 3)
+            ):  # a path into the hull, none given: the hull every vessel has by default
+                return hull_table(CYBERSHIP2_HULL)
             return {} if next_token is not None else _MISSING
         if next_token is None:
             return child
@@ -139,6 +159,8 @@ class _Tree:
                 return disturbance_table(_NAMED_DISTURBANCES[child])
             if key in ("parameters", "plant") and child in PARAMETER_SETS:
                 return params_table(PARAMETER_SETS[child])
+            if key == "hull" and child in HULLS:
+                return hull_table(HULLS[child])
         if _is_number(child) and (next_token == "*" or next_token.isdigit()):
             return [child, child, child]  # "a number or three": the same on every axis
         return child
@@ -243,11 +265,27 @@ def apply_value(data: dict, leaves: Sequence[Trail], value: Any, operation: str)
         node[key] = _combine(old, value, operation, _fmt(trail))
 
 
+def seed_from_sample(data: dict, sample_seed: int) -> None:
+    """``environment.seed = "sample"`` (a sweep's [set]) becomes the sea seed of the sample
+    whose seed is ``sample_seed`` (:func:`shoal.study.sampling.sea_seed`), in place."""
+    from shoal.study.sampling import sea_seed
+
+    env = data.get("environment")
+    if isinstance(env, dict) and env.get("seed") == SEED_FROM_SAMPLE:
+        env["seed"] = sea_seed(sample_seed)
+
+
 def resolve_data(data: dict, source: str):
     """A :class:`shoal.Scenario` from scenario-file data, through S's loader.
 
+    ``environment.seed = "sample"`` left in ``data`` (a sweep's base, which no sample owns;
+    every case has its own seed by then, :func:`seed_from_sample`) reads as seed 0.
+
     Raises :class:`ScenarioFileError` with the loader's own field names.
     """
+    env = data.get("environment")
+    if isinstance(env, dict) and env.get("seed") == SEED_FROM_SAMPLE:
+        data = {**data, "environment": {**env, "seed": 0}}
     try:
         spec = ScenarioFile.model_validate(data)
     except ValidationError:

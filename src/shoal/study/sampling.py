@@ -14,6 +14,7 @@ from shoal.study.spec import _LHS_TAG
 __all__ = [
     "sample_seed",
     "sample_seeds",
+    "sea_seed",
 ]
 
 # ---------------------------------------------------------------------------
@@ -24,6 +25,18 @@ __all__ = [
 def sample_seed(seed: int, sample: int) -> int:
     """The seed of Monte-Carlo sample ``sample`` of a sweep with ``seed`` (63 bits)."""
     state = np.random.SeedSequence([int(seed), int(sample)]).generate_state(1, dtype=np.uint64)
+    return int(state[0] >> np.uint64(1))
+
+
+_SEA_TAG = 0x5EA5EED  # entropy word of the seas: a stream apart from the sample's draws
+
+
+def sea_seed(sample_seed: int) -> int:
+    """``environment.seed`` of a sample of a sweep that sets ``"environment.seed" = "sample"``:
+    derived from the sample's seed (the results' ``seed`` column) through its own
+    SeedSequence, so the sea and the sensor noise share no stream with the sample's draws
+    (63 bits)."""
+    state = np.random.SeedSequence([int(sample_seed), _SEA_TAG]).generate_state(1, np.uint64)
     return int(state[0] >> np.uint64(1))
 
 

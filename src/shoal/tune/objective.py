@@ -26,6 +26,8 @@ class TrialTask:
         assignments: per parameter ``(name, leaves, operation)``: tuned values, then draws.
         values: per draw, the value of every parameter in ``assignments`` order.
         samples: the sample index of each draw.
+        seeds: the seed of each draw's sample (its sea, where the tune's [set] has
+            ``environment.seed = "sample"``).
         scheme: the index of the scheme scored.
         metrics: metric columns to keep.
         threads: engine threads (None: all cores).
@@ -36,6 +38,7 @@ class TrialTask:
     assignments: tuple
     values: tuple
     samples: tuple
+    seeds: tuple
     scheme: int
     metrics: tuple[str, ...]
     threads: int | None = None
@@ -43,19 +46,23 @@ class TrialTask:
 
 def trial_task(tune, params: Mapping[str, Any], which: str = "train", threads=None) -> TrialTask:
     """The :class:`TrialTask` of ``params`` (by label) on the ``train`` or ``held_out`` draws."""
+    from shoal.study.sampling import sample_seed
+
     tuned = tuple(params[label] for label in tune.labels)
     draws = tune.draws(which)
     values = tuple(tuned + tuple(float(x) for x in row) for row in draws)
     if not values:  # no draws: one run of the nominal scenario
         values = (tuned,)
     assignments = tuple((p.name, p.leaves, p.operation) for p in tune.sweep.parameters)
+    samples = tuple(int(s) for s in tune.samples_of(which)) or (0,)
     # the tuned values go by their labels; the sweep names them the same (spec._sweep_text)
     return TrialTask(
         base=tune.sweep.base,
         source=tune.sweep.scenario_source,
         assignments=assignments,
         values=values,
-        samples=tuple(int(s) for s in tune.samples_of(which)) or (0,),
+        samples=samples,
+        seeds=tuple(sample_seed(tune.sweep.seed, s) for s in samples),
         scheme=tune.scheme_index,
         metrics=tune.metrics,
         threads=threads,
@@ -86,7 +93,8 @@ def evaluate(task: TrialTask):
     for j, row in enumerate(task.values):
         vals = dict(zip(names, row, strict=True))
         try:
-            scenario = resolve_data(_case_data(task.base, task.assignments, vals), task.source)
+            data = _case_data(task.base, task.assignments, vals, sample_seed=task.seeds[j])
+            scenario = resolve_data(data, task.source)
         except (ScenarioFileError, _PathError) as exc:
             problems = getattr(exc, "problems", None) or [("(scenario)", str(exc))]
             raise SweepCaseError(
