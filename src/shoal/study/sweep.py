@@ -88,7 +88,7 @@ from pydantic import (
 
 from shoal.scenario.bundled import find_scenario
 from shoal.scenario.files import _absolute_plugin_files, read_spec
-from shoal.scenario.schema import ScenarioFileError
+from shoal.scenario.schema import SEED_FROM_SAMPLE, ScenarioFileError
 from shoal.study.check import _check_cases, _vessel_counts
 from shoal.study.design import Parameter, Sweep, _column_type
 from shoal.study.fingerprint import EXTREMES_SCANNED, _scan_draws
@@ -394,14 +394,18 @@ def load_sweep(
     # --- samples
     randoms = [p for p in params if p.kind == "random"]
     n_samples = samples if samples is not None else spec.samples
-    if randoms and n_samples is None:
-        problems.append(("samples", f"required: {randoms[0].field} is random; how many draws?"))
-    if not randoms and n_samples is not None and n_samples > 1:
+    # "environment.seed" = "sample": each sample has its own sea, random without draws
+    env = tree.data.get("environment")
+    seas = isinstance(env, dict) and env.get("seed") == SEED_FROM_SAMPLE
+    if (randoms or seas) and n_samples is None:
+        what = f"{randoms[0].field} is random" if randoms else "each sample has its own sea"
+        problems.append(("samples", f"required: {what}; how many draws?"))
+    if not (randoms or seas) and n_samples is not None and n_samples > 1:
         problems.append(
             (
                 "samples",
                 f"{n_samples} samples would repeat identical runs: no parameter has a "
-                "distribution; expected 1 or none",
+                'distribution (nor is "environment.seed" = "sample"); expected 1 or none',
             )
         )
     if samples is not None and samples < 1:
