@@ -21,6 +21,7 @@ from pydantic import (
     ConfigDict,
     Discriminator,
     Field,
+    PlainValidator,
     Tag,
     ValidationError,
     field_validator,
@@ -509,10 +510,20 @@ class SensorsSpec(_Model):
     yaw_rate: SensorSpec | None = None
 
 
-NoneOrPositive = Annotated[
-    Positive | Literal["none"],
-    BeforeValidator(lambda v: "none" if _none_word(v) is None else v),
-]
+def _rate_limit_in(value: Any) -> float | str:
+    """A rate limit: a number > 0 (or a string with pi or deg), or "none" (no limit)."""
+    if _none_word(value) is None:
+        return "none"
+    value = _number_in(value)
+    if not isinstance(value, int | float) or not (math.isfinite(value) and 0 < value <= _M):
+        raise ValueError(
+            f"expected a rate limit > 0 (at most {_M:g}) or 'none' (no limit); got "
+            f"{clip_text(repr(value))}"
+        )
+    return float(value)
+
+
+NoneOrPositive = Annotated[float | str, PlainValidator(_rate_limit_in)]
 
 
 class ActuatorsSpec(_Model):
