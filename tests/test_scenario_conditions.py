@@ -13,6 +13,7 @@ import dataclasses
 import json
 import math
 import re
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -677,3 +678,66 @@ def test_the_sea_state_monte_carlo_loads(tmp_path, monkeypatch):
     seas = {sweep.scenario(c).conditions.seed for c in range(sweep.samples)}
     assert len(seas) == sweep.samples
     assert not any(tmp_path.iterdir())  # loading writes nothing
+
+
+# ---------------------------------------------------------------------------
+# End to end through the engine (one compiled kernel: SC-ESO at sea, 20 Hz control)
+# ---------------------------------------------------------------------------
+
+AT_SEA = ROOT / "scenarios" / "paper-at-sea.toml"
+# the wind's and the waves' loads land in their own modules; until then the engine cannot
+# run them, and these runs leave them out (the current, the sensors and the lag stay)
+_LOADS = {
+    "environment.wind": None if not hasattr(Wind, "series") else "keep",
+    "environment.waves": None if not hasattr(Waves, "components") else "keep",
+}
+BRIEF = {k: v for k, v in _LOADS.items() if v is None} | {
+    "simulation.t_end": 2.0,
+    "simulation.record_interval": 0.5,
+    "schemes": ["SC-ESO"],
+}
+
+
+def test_paper_at_sea_runs_briefly_in_its_conditions():
+    from shoal.engine.simulation import simulate
+
+    scenario = load_scenario(AT_SEA, BRIEF)
+    calm = dataclasses.replace(scenario, conditions=None)
+    result = simulate(scenario.runs() + calm.runs(), scenario.options)
+    assert not result.diverged.any()
+    at_sea, idealised = result.records[0], result.records[1]
+    assert at_sea.shape == idealised.shape and (at_sea != idealised).any()
+
+
+def test_a_sea_per_sample_is_the_run_with_that_seed(tmp_path):
+    """A sweep's sample with "environment.seed" = "sample" gives the numbers of the scenario
+    run directly with environment.seed = sea_seed(its row's seed)."""
+    from shoal.engine.simulation import simulate
+    from shoal.report.metrics import metrics_table
+    from shoal.study.execution import run_chunk
+
+    data = tomllib.loads(AT_SEA.read_text())
+    for key, value in BRIEF.items():  # wind and waves stay where the engine can run them
+        if key.startswith("environment.") and value is None:
+            data["environment"].pop(key.split(".")[1])
+    sweep = _sweep(
+        tmp_path,
+        'samples = 2\nseed = 3\nschemes = ["SC-ESO"]\nmetrics = ["iae_position"]\n'
+        '[set]\n"environment.seed" = "sample"\n"simulation.t_end" = 2.0\n',
+        scenario=to_toml(data),
+    )
+    table = run_chunk(sweep.chunk_task(0)).to_pandas()
+    assert sorted(set(table["sample"])) == [0, 1]
+    per_sample = table.groupby("sample")["iae_position"].apply(list)
+    assert per_sample[0] != per_sample[1]  # two seas
+    for sample in (0, 1):
+        seed = int(table.loc[table["sample"] == sample, "seed"].iloc[0])
+        assert seed == sample_seed(3, sample)
+        overrides = {k: v for k, v in BRIEF.items() if k.startswith("environment.")}
+        direct = load_scenario(
+            AT_SEA,
+            overrides | {"environment.seed": sea_seed(seed), "simulation.t_end": 2.0},
+        )
+        result = simulate([direct.run_for(direct.schemes[0])], direct.options)
+        expected = metrics_table(result)["iae_position"].tolist()
+        assert per_sample[sample] == expected  # bit for bit
