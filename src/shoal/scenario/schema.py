@@ -384,8 +384,17 @@ def _default(cls, name: str) -> Any:
     return f.default_factory() if f.default is dataclasses.MISSING else f.default
 
 
-# directions (rad) are bounded like the dataclasses' (|angle| <= 100 rad)
-Direction = _bounded(ge=-100.0, le=100.0)
+def _direction(value: float) -> float:
+    # bounded like the dataclasses' directions: a number of turns, not degrees by mistake
+    if abs(value) > 100.0:
+        raise ValueError(
+            f"expected a direction in rad, at most 100 in size (e.g. '30 deg' or 'pi/4'); got "
+            f"{value:.6g} rad"
+        )
+    return value
+
+
+Direction = Annotated[Num, AfterValidator(_direction)]
 _Std = NonNegative
 _MAX_COUNT = 10**9
 
