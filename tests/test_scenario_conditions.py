@@ -482,8 +482,15 @@ def test_hull_problems_name_the_hull_field():
     assert fields == ["fleet.hull", "vessels.2.hull.lateral_centroid"]
 
 
-def test_series_interval_bounds_the_series():
-    data = _with(environment={"series_interval": 1e-7})
+def test_series_interval_bounds_the_series_as_the_engine():
+    from shoal.engine.world import MAX_SERIES_POINTS as ENGINE_MAX
+    from shoal.scenario.files import MAX_SERIES_POINTS
+
+    assert MAX_SERIES_POINTS == ENGINE_MAX
+    # t_end = 20 s: the engine's grid has ceil(t_end / h) + 2 points
+    ok = _with(environment={"series_interval": 20 / (ENGINE_MAX - 2)})
+    assert parse_scenario(_text(ok)).conditions is not None
+    data = _with(environment={"series_interval": 20 / (ENGINE_MAX - 1)})
     ((field, msg),) = _problems(data)
     assert field == "environment.series_interval" and "grid points" in msg
 

@@ -752,8 +752,9 @@ def _build(
 # The conditions: [environment], [sensors], [actuators] and the hulls
 # ---------------------------------------------------------------------------
 
-MAX_SERIES_POINTS = 10**7
-"""Most grid points of a current's or wind's time series (t_end / series_interval)."""
+MAX_SERIES_POINTS = 2_000_000
+"""Most grid points of a run's current and wind series, as the engine
+(:data:`shoal.engine.world.MAX_SERIES_POINTS`; not imported: validating needs no kernels)."""
 _AXES = ("surge", "sway", "yaw")
 
 
@@ -924,13 +925,15 @@ def _conditions(
     if env is not None:
         parts["seed"] = env.seed
         parts["series_interval"] = env.series_interval
-        points = t_end / env.series_interval
+        ratio = t_end / env.series_interval
+        points = math.ceil(ratio) + 2 if math.isfinite(ratio) else math.inf  # the engine's grid
         if not points <= MAX_SERIES_POINTS:
             problems.add(
                 "environment.series_interval",
-                f"t_end / series_interval = {points:.4g} grid points of the current's and "
-                f"wind's series; expected at most {MAX_SERIES_POINTS:,} (a larger interval, "
-                f"e.g. {t_end / MAX_SERIES_POINTS:.3g} s or the default 0.1 s)",
+                f"{env.series_interval:g} s gives {points:.4g} grid points of the current's and "
+                f"wind's series over t_end = {t_end:g} s; expected at most "
+                f"{MAX_SERIES_POINTS:,} (a larger interval: they vary slowly, 0.1 s is the "
+                "default)",
             )
         if env.current is not None:
             parts["current"] = _make(
