@@ -139,12 +139,10 @@ def run_chunk(task: ChunkTask):
         case, k = divmod(r, task.n_schemes)
         scenario = by_case[case][4]
         opts = dataclasses.replace(scenario.options, record_interval=0.0, threads=task.threads)
-        # one engine call shares one series grid: a sweep may vary environment.series_interval
-        key = (opts, getattr(scenario.conditions, "series_interval", None))
-        groups.setdefault(key, []).append((r, scenario.run_for(scenario.schemes[k])))
+        groups.setdefault(opts, []).append((r, scenario.run_for(scenario.schemes[k])))
 
     parts = {}
-    for (opts, _), items in groups.items():
+    for opts, items in groups.items():
         result = simulate([run for _, run in items], opts)
         mt = metrics_table(result)
         for j, (r, _) in enumerate(items):

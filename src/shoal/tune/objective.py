@@ -102,11 +102,9 @@ def evaluate(task: TrialTask):
                 [(f, f"draw {j} (sample {task.samples[j]}): {m}") for f, m in problems],
             ) from None
         opts = dataclasses.replace(scenario.options, record_interval=0.0, threads=task.threads)
-        # one engine call shares one series grid: a tune may vary environment.series_interval
-        key = (opts, getattr(scenario.conditions, "series_interval", None))
-        groups.setdefault(key, []).append((j, scenario.run_for(scenario.schemes[task.scheme])))
+        groups.setdefault(opts, []).append((j, scenario.run_for(scenario.schemes[task.scheme])))
     frames = []
-    for (opts, _), items in groups.items():
+    for opts, items in groups.items():
         result = simulate([run for _, run in items], opts)
         mt = metrics_table(result)
         draw_of = np.array([j for j, _ in items])
