@@ -307,7 +307,9 @@ BAD = {
     ("environment.wind", "gust"): st.sampled_from(["harrys", "", 3]),
     ("environment.wind", "gust_components"): _NOT_COUNT,
     ("environment.wind", "coefficients"): st.sampled_from(["ish", 1]),
-    ("environment.wind", "air_density"): _NOT_POS,
+    ("environment.wind", "air_density"): _NOT_POS | st.just(6.0),
+    ("environment.wind", "blendermann_type"): st.sampled_from(["yacht", "", 13]),
+    ("environment.wind", "gust_max_frequency"): _NOT_POS | st.just(2000.0),
     ("environment.waves", "spectrum"): st.sampled_from(["bretschneider", 7]),
     ("environment.waves", "hs"): _NOT_POS,
     ("environment.waves", "n_frequencies"): _NOT_COUNT,
@@ -480,6 +482,17 @@ def test_hull_problems_name_the_hull_field():
     data["vessels"][1]["hull"] = bad
     fields = sorted(f for f, _ in _problems(data))
     assert fields == ["fleet.hull", "vessels.2.hull.lateral_centroid"]
+
+
+def test_the_gust_band_fits_the_wind_series():
+    wind = {"speed": 8, "gust": "harris", "gust_max_frequency": 2.0}
+    ok = _with(environment={"series_interval": 0.25, "wind": wind})
+    assert parse_scenario(_text(ok)).conditions.wind.gust_max_frequency == 2.0
+    ((field, msg),) = _problems(_with(environment={"series_interval": 0.5, "wind": wind}))
+    assert field == "environment.wind.gust_max_frequency" and "1 Hz" in msg and "0.25 s" in msg
+    low = dict(wind, gust_min_frequency=3.0, gust_max_frequency=1.0)
+    ((field, _),) = _problems(_with(environment={"wind": low}))
+    assert field == "environment.wind.gust_max_frequency"
 
 
 def test_series_interval_bounds_the_series_as_the_engine():

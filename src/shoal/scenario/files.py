@@ -945,6 +945,15 @@ def _conditions(
             )
         if env.wind is not None:
             parts["wind"] = _make(Wind, "environment.wind", problems, **env.wind.model_dump())
+            nyquist = 0.5 / env.series_interval
+            if env.wind.gust is not None and env.wind.gust_max_frequency > nyquist:
+                problems.add(
+                    "environment.wind.gust_max_frequency",
+                    f"{env.wind.gust_max_frequency:g} Hz is above half the sampling rate of "
+                    f"the wind's series ({nyquist:g} Hz, environment.series_interval = "
+                    f"{env.series_interval:g} s); expected at most {nyquist:g} Hz, or "
+                    f"series_interval at most {0.5 / env.wind.gust_max_frequency:g} s",
+                )
         if env.waves is not None:
             _check_waves(env.waves, "environment.waves", problems)
             parts["waves"] = _make(Waves, "environment.waves", problems, **env.waves.model_dump())

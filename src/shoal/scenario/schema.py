@@ -446,7 +446,7 @@ class WindSpec(_Model):
     (m/s), the direction the air moves towards (rad; a wind from the north has direction
     "180 deg"), gusts ("harris", "norsok" or "none"), slow variation, load coefficients."""
 
-    speed: NonNegative = Field(description="the mean wind speed U_10 (m/s)")
+    speed: _bounded(ge=0, le=_wind.MAX_SPEED) = Field(description="the mean wind speed U_10 (m/s)")
     direction: Direction = _default(_Wind, "direction")
     gust: Annotated[
         Literal[_wind.GUST_SPECTRA] | None,  # type: ignore[valid-type]
@@ -455,15 +455,18 @@ class WindSpec(_Model):
     gust_components: Annotated[int, Field(strict=True, ge=1, le=10_000)] = _default(
         _Wind, "gust_components"
     )
-    slow_speed_std: _Std = _default(_Wind, "slow_speed_std")
+    slow_speed_std: _bounded(ge=0, le=_wind.MAX_SPEED) = _default(_Wind, "slow_speed_std")
     slow_speed_time_constant: Positive = _default(_Wind, "slow_speed_time_constant")
-    slow_direction_std: _Std = _default(_Wind, "slow_direction_std")
+    slow_direction_std: _bounded(ge=0, le=10) = _default(_Wind, "slow_direction_std")
     slow_direction_time_constant: Positive = _default(_Wind, "slow_direction_time_constant")
     coefficients: Literal[_wind.COEFFICIENTS] = _default(_Wind, "coefficients")  # type: ignore[valid-type]
-    blendermann_type: Annotated[str, Field(min_length=1, max_length=80)] = _default(
+    blendermann_type: Literal[_wind.BLENDERMANN_TYPES] = _default(  # type: ignore[valid-type]
         _Wind, "blendermann_type"
     )
-    air_density: Positive = _default(_Wind, "air_density")
+    air_density: _bounded(gt=0, le=5) = _default(_Wind, "air_density")
+    # Hz: the gusts' band; its top at most half the series' sampling rate (series_interval)
+    gust_min_frequency: Positive = _default(_Wind, "gust_min_frequency")
+    gust_max_frequency: _bounded(gt=0, le=1000) = _default(_Wind, "gust_max_frequency")
 
 
 _Waves = _waves.Waves
