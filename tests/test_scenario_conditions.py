@@ -272,6 +272,19 @@ def test_pierson_moskowitz_from_the_wind_speed():
     )
 
 
+def test_pierson_moskowitz_from_hs_alone():
+    data = _with(environment={"waves": {"spectrum": "pierson-moskowitz", "hs": 2.0}})
+    assert parse_scenario(_text(data)).conditions.waves == Waves(
+        spectrum="pierson-moskowitz", hs=2.0
+    )
+
+
+def test_the_models_own_rules_name_their_field():
+    # Hs 1 m at Tp 1 s is steeper than a wave can stand (the model's rule, after the file's)
+    ((field, msg),) = _problems(_with(environment={"waves": {"hs": 1.0, "tp": 1.0}}))
+    assert field == "environment.waves.hs" and "steeper" in msg
+
+
 def test_shoal_show_writes_the_sections_back():
     spec = read_spec("sea.toml", text=FULL)
     again = parse_scenario(dump_spec(spec))
@@ -313,6 +326,8 @@ BAD = {
     ("environment.waves", "spectrum"): st.sampled_from(["bretschneider", 7]),
     ("environment.waves", "hs"): _NOT_POS,
     ("environment.waves", "n_frequencies"): _NOT_COUNT,
+    ("environment.waves", "gamma"): st.sampled_from([0.5, 8.0, "x", -1]),
+    ("environment.waves", "omega_max"): _NOT_POS | st.just(101.0),
     ("environment.waves", "drift"): st.sampled_from([1, "yes"]),
     ("sensors.position", "noise_std"): _NOT_NONNEG,
     ("sensors.heading", "bias_walk"): _NOT_NONNEG,

@@ -797,17 +797,26 @@ def _whole_steps(value: float, dt: float) -> int | None:
     return step_count(value, dt)
 
 
-def _check_waves(w, at: str, problems: _Problems) -> None:
-    """The spectrum's parameters: Hs and Tp (or, for Pierson-Moskowitz, the wind speed)."""
-    sea = "hs and tp" if w.spectrum != "pierson-moskowitz" else "hs and tp, or wind_speed"
-    if w.spectrum == "pierson-moskowitz" and w.wind_speed is not None:
-        for key in ("hs", "tp"):
-            if getattr(w, key) is not None:
-                problems.add(
-                    f"{at}.{key}",
-                    "a Pierson-Moskowitz sea is given by hs and tp, or by wind_speed; expected "
-                    f"one of the two, got both ({key} and wind_speed)",
-                )
+def _check_waves(w, at: str, problems: _Problems) -> bool:
+    """The spectrum's parameters, every problem at once (the model checks them too but says
+    only the first): hs and tp; for Pierson-Moskowitz hs (with or without tp) or wind_speed.
+    Returns whether they are fine."""
+    before = len(problems.items)
+    if w.spectrum == "pierson-moskowitz":
+        if w.wind_speed is not None:
+            for key in ("hs", "tp"):
+                if getattr(w, key) is not None:
+                    problems.add(
+                        f"{at}.{key}",
+                        "a Pierson-Moskowitz sea is given by hs (and tp), or by wind_speed; "
+                        f"expected one of the two, got both ({key} and wind_speed)",
+                    )
+        elif w.hs is None:
+            problems.add(
+                f"{at}.hs",
+                "required field is missing: spectrum = 'pierson-moskowitz' needs hs (m, with "
+                "or without tp) or wind_speed (m/s at 19.5 m)",
+            )
     else:
         if w.wind_speed is not None:
             problems.add(
@@ -820,7 +829,7 @@ def _check_waves(w, at: str, problems: _Problems) -> None:
                 problems.add(
                     f"{at}.{key}",
                     f"required field is missing (the {what}); spectrum = {w.spectrum!r} needs "
-                    f"{sea}",
+                    "hs and tp",
                 )
     if w.gamma is not None and w.spectrum != "jonswap":
         problems.add(
@@ -840,6 +849,7 @@ def _check_waves(w, at: str, problems: _Problems) -> None:
             "spreading needs several directions; expected n_directions > 1 (e.g. 10), or no "
             "spreading (long-crested waves)",
         )
+    return len(problems.items) == before
 
 
 def _sensor(spec, at: str, dt: float, t_end: float, problems: _Problems) -> SensorChannel:
@@ -955,8 +965,11 @@ def _conditions(
                     f"series_interval at most {0.5 / env.wind.gust_max_frequency:g} s",
                 )
         if env.waves is not None:
-            _check_waves(env.waves, "environment.waves", problems)
-            parts["waves"] = _make(Waves, "environment.waves", problems, **env.waves.model_dump())
+            parts["waves"] = (
+                _make(Waves, "environment.waves", problems, **env.waves.model_dump())
+                if _check_waves(env.waves, "environment.waves", problems)
+                else None
+            )
     if sens is not None and ok:
         parts["sensors"] = Sensors(
             **{

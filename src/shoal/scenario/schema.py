@@ -478,10 +478,10 @@ class WavesSpec(_Model):
     direction the waves travel towards (rad), spreading, components, mean drift."""
 
     spectrum: Literal[_waves.SPECTRA] = _default(_Waves, "spectrum")  # type: ignore[valid-type]
-    hs: Positive | None = _default(_Waves, "hs")
-    tp: Positive | None = _default(_Waves, "tp")
+    hs: _bounded(gt=0, le=_waves.MAX_HS) | None = _default(_Waves, "hs")
+    tp: _bounded(gt=0, le=_waves.MAX_TP) | None = _default(_Waves, "tp")
     wind_speed: Positive | None = _default(_Waves, "wind_speed")
-    gamma: Positive | None = _default(_Waves, "gamma")
+    gamma: _bounded(ge=1, le=7) | None = _default(_Waves, "gamma")
     direction: Direction = _default(_Waves, "direction")
     spreading: Positive | None = _default(_Waves, "spreading")
     n_frequencies: Annotated[int, Field(strict=True, ge=1, le=2000)] = _default(
@@ -493,6 +493,9 @@ class WavesSpec(_Model):
     drift: Annotated[bool, Field(strict=True)] = _default(_Waves, "drift")
     water_density: Positive = _default(_Waves, "water_density")
     gravity: Positive = _default(_Waves, "gravity")
+    # rad/s: the components' band; omitted: from the spectrum
+    omega_min: _bounded(gt=0, le=100) | None = _default(_Waves, "omega_min")
+    omega_max: _bounded(gt=0, le=100) | None = _default(_Waves, "omega_max")
 
 
 SEED_FROM_SAMPLE = "sample"
