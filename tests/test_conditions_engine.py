@@ -294,6 +294,7 @@ def test_results_folder_and_figures_hold_the_conditions(tmp_path):
 
         plt.close(fo.figure)
     assert "fig17_environment_loads" in stems and "fig18_measurements" in stems
+    assert loaded.provenance["seed"] == 3 and "seed" in loaded.provenance["randomness"]
 
 
 @shoal.kernel

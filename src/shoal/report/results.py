@@ -278,6 +278,24 @@ def _jsonable(obj):
     return obj
 
 
+def _randomness(result: BatchResult) -> dict:
+    """The seed of the runs' random parts (the conditions'), and what they are."""
+    seeds = sorted({r.conditions.seed for r in result.runs if r.conditions is not None})
+    if not seeds:
+        return {
+            "seed": None,
+            "randomness": "none: the engine is deterministic and draws no random numbers",
+        }
+    return {
+        "seed": seeds[0] if len(seeds) == 1 else seeds,
+        "randomness": (
+            "the conditions' seed fixes every random part: the current's and wind's series and "
+            "the wave components per run, the sensor noise per vessel (counter-based, "
+            "independent of threads); the same seed gives the same numbers"
+        ),
+    }
+
+
 def provenance(result: BatchResult, scenario=None, extra: dict | None = None) -> dict:
     """What produced these numbers: versions, scenario as resolved and its hash, timings."""
     from shoal import __version__
@@ -294,8 +312,7 @@ def provenance(result: BatchResult, scenario=None, extra: dict | None = None) ->
         "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "scenario": resolved,
         "scenario_sha256": hashlib.sha256(text.encode()).hexdigest(),
-        "seed": None,
-        "randomness": "none: the engine is deterministic and draws no random numbers",
+        **_randomness(result),
         "threads": __import__("numba").get_num_threads(),
         "runs": [r.label for r in result.runs],
         "kernel_wall_time_s": result.wall_time,
