@@ -219,8 +219,17 @@ def _time_terms(vd, sv, t):
 
 
 @kernel(inline="always")
-def _vessel_view(rd, scr, v):
+def _paper_view(rd, scr, v):
     """Vessel v's data (vd) and scratch (sv) from its run's (rd) and the run's scratch."""
+    vd = (rd[0][v], rd[1][v], rd[2][v], rd[3][v], rd[4][v], rd[5], rd[6], rd[7], rd[8], rd[9])
+    sv = (scr[0], scr[1][v], scr[2], scr[3], scr[4], scr[5][v], scr[6][v : v + 1])
+    return vd, sv
+
+
+@kernel(inline="always")
+def _world_view(rd, scr, v):
+    """:func:`_paper_view` and the conditions: vd[10] the vessel's world vector, vd[11] the
+    run's series, vd[12] its wave components; sv[7] its loads, sv[8] the true measurement."""
     vd = (rd[0][v], rd[1][v], rd[2][v], rd[3][v], rd[4][v], rd[5], rd[6], rd[7], rd[8], rd[9],
           rd[10][v], rd[11], rd[12][v])  # fmt: skip
     sv = (scr[0], scr[1][v], scr[2], scr[3], scr[4], scr[5][v], scr[6][v : v + 1], scr[7][v],
@@ -229,10 +238,15 @@ def _vessel_view(rd, scr, v):
 
 
 @kernel(inline="always")
-def _measure(vd, held, x, t, meas):
-    """What vessel v's observer and controller see at a stage: the sensors' held
-    measurement (with conditions and sensors), else the exact one (:func:`_sense`)."""
-    if WORLD and vd[10][W_SENSORS] > 0.5:
+def _exact_measure(vd, held, x, t, meas):
+    """What vessel v's observer and controller see at a stage: the exact measurement."""
+    _sense(x, t, meas)
+
+
+@kernel(inline="always")
+def _world_measure(vd, held, x, t, meas):
+    """With conditions: the sensors' held measurement (with sensors), else the exact one."""
+    if vd[10][W_SENSORS] > 0.5:
         for k in range(8):
             meas[k] = held[H_SMEAS + k]
     else:
@@ -240,20 +254,38 @@ def _measure(vd, held, x, t, meas):
 
 
 @kernel(inline="always")
-def _step_begin(vd, held, hist, n, xp):
+def _no_step_begin(vd, held, hist, n, xp):
+    """Nothing happens at the start of a step in the paper's world."""
+
+
+@kernel(inline="always")
+def _world_step_begin(vd, held, hist, n, xp):
     """At the start of step n: the sensors store the true state and deliver what is due."""
-    if WORLD and vd[10][W_SENSORS] > 0.5:
+    if vd[10][W_SENSORS] > 0.5:
         sensors_step(vd[10], held, hist, n, xp)
 
 
 @kernel(inline="always")
-def _command(vd, cout, tau):
-    """The controller's command through the actuator's static part: the clip (Eq. 38), and
-    with conditions the dead band first."""
-    if WORLD:
-        actuator_command(vd[10], cout, vd[4], tau)
-    else:
-        _actuate(cout, vd[4], tau)
+def _clip_command(vd, cout, tau):
+    """The controller's command through the actuator: the clip (Eq. 38)."""
+    _actuate(cout, vd[4], tau)
+
+
+@kernel(inline="always")
+def _world_command(vd, cout, tau):
+    """With conditions: the dead band, then the clip."""
+    actuator_command(vd[10], cout, vd[4], tau)
+
+
+# the paper's kernels see none of the conditions' arrays (smaller argument tuples per call)
+if WORLD:
+    _vessel_view, _measure, _step_begin, _command = (
+        _world_view, _world_measure, _world_step_begin, _world_command
+    )  # fmt: skip
+else:
+    _vessel_view, _measure, _step_begin, _command = (
+        _paper_view, _exact_measure, _no_step_begin, _clip_command
+    )  # fmt: skip
 
 
 @kernel(inline="always")

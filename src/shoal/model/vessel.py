@@ -638,7 +638,9 @@ def rigid_body_forces(m, u, v, r):
     """C(nu) nu + D(nu) nu (N, N, N m) of the plant in the model vector ``m``.
 
     The paper's model (printed C(nu), linear D) unless the vector's EXTENDED flag is set;
-    then the C(nu) its CORIOLIS flag names and D(nu) with the nonlinear terms.
+    then the C(nu) its CORIOLIS flag names and D(nu) with the nonlinear terms
+    (:func:`extended_forces`, a call of its own, so that this stays small enough to be
+    inlined into the paper's loop).
     """
     if m[EXTENDED] == 0.0:
         # the paper's arithmetic, operation for operation (its numbers must not change)
@@ -647,6 +649,13 @@ def rigid_body_forces(m, u, v, r):
             m[M11] * u * r + m[D22] * v + m[D23] * r,
             (m[M22] - m[M11]) * u * v + m[D32] * v + m[D33] * r,
         )
+    return extended_forces(m, u, v, r)
+
+
+@kernel
+def extended_forces(m, u, v, r):
+    """C(nu) nu + D(nu) nu of an extended parameter set (its CORIOLIS flag's C(nu), and D(nu)
+    with the nonlinear terms)."""
     d0, d1, d2 = damping_forces(m, u, v, r)
     if m[CORIOLIS] == 0.0:
         return (
@@ -657,7 +666,6 @@ def rigid_body_forces(m, u, v, r):
     b0, b1, b2 = rigid_body_coriolis_forces(m, u, v, r)
     a0, a1, a2 = added_mass_coriolis_forces(m, u, v, r)
     return b0 + a0 + d0, b1 + a1 + d1, b2 + a2 + d2
-
 
 @kernel
 def damping_forces(m, u, v, r):
