@@ -667,6 +667,7 @@ def extended_forces(m, u, v, r):
     a0, a1, a2 = added_mass_coriolis_forces(m, u, v, r)
     return b0 + a0 + d0, b1 + a1 + d1, b2 + a2 + d2
 
+
 @kernel
 def damping_forces(m, u, v, r):
     """D(nu) nu (N, N, N m): linear, plus the nonlinear terms of Skjetne et al. 2004."""
