@@ -388,3 +388,23 @@ def test_wave_loads_in_the_loop_are_the_closed_form_at_the_vessels_pose():
         np.testing.assert_allclose(res.channel("tau_drift")[0, k, 0], np.ravel(d), rtol=1e-5,
                                    atol=1e-9)  # fmt: skip
     assert np.abs(res.channel("tau_wave")[0, :, 0]).max() > 0.1
+
+
+def test_conditions_summary_names_every_element():
+    from shoal.environment.waves import Waves
+    from shoal.environment.wind import Wind
+
+    cond = Conditions(
+        current=Current(0.2, math.radians(60)),
+        wind=Wind(8.0, math.radians(135), gust="harris"),
+        waves=Waves(hs=0.03, tp=1.0),
+        sensors=Sensors(position=SensorChannel(noise_std=0.01, rate=20.0, latency=0.02)),
+        actuators=Actuators(time_constant=0.1),
+        seed=7,
+    )
+    text = cond.summary()
+    for words in ("current 0.2 m/s towards 60 deg", "wind 8 m/s towards 135 deg",
+                  "harris gusts", "Hs 0.03 m", "position noise 0.01 m", "20 Hz",
+                  "latency 0.02 s", "lag 0.1/0.1/0.1 s", "seed 7"):  # fmt: skip
+        assert words in text, (words, text)
+    assert Conditions().summary() == "seed 0"

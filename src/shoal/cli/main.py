@@ -385,7 +385,11 @@ def _run_and_write(
         f"scenario [bold]{plain(scenario.name)}[/bold] ({plain(str(path))}): "
         f"{len(scenario.schemes)} schemes x {len(scenario.vessels)} vessels, "
         f"{options.n_steps} RK4 steps of {options.dt:g} s"
+        + (f", control every {options.control_period:g} s" if options.control_period else "")
     )
+    if scenario.conditions is not None:
+        for line in scenario.conditions.summary().splitlines():
+            console.print(f"  at sea: {plain(line)}")
     t0 = time.perf_counter()
     try:
         result = _simulate(scenario.runs(), options, "simulating")

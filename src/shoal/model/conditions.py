@@ -11,6 +11,7 @@ the same sea and the same noise, on every run and thread count.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -74,3 +75,57 @@ class Conditions:
         if len(self.hull) != n_vessels:
             raise ValueError(f"Conditions.hull has {len(self.hull)} hulls for {n_vessels} vessels")
         return tuple(self.hull)
+
+    def summary(self) -> str:
+        """One line per element present, in words and units (for the command line)."""
+        deg = math.degrees
+        lines = []
+        c = self.current
+        if c is not None:
+            text = f"current {c.speed:g} m/s towards {deg(c.direction):.0f} deg"
+            if c.varies:
+                text += (f", varying (speed std {c.speed_std:g} m/s, direction std "
+                         f"{deg(c.direction_std):.3g} deg)")  # fmt: skip
+            lines.append(text)
+        w = self.wind
+        if w is not None:
+            text = f"wind {w.speed:g} m/s towards {deg(w.direction):.0f} deg, {w.coefficients}"
+            if w.gust:
+                text += f", {w.gust} gusts"
+            lines.append(text)
+        sea = self.waves
+        if sea is not None:
+            crest = "long-crested" if sea.spreading is None else f"spreading s = {sea.spreading:g}"
+            text = (f"waves {sea.spectrum}, Hs {sea.significant_height:.3g} m, peak period "
+                    f"{2 * math.pi / sea.peak_frequency:.3g} s towards "
+                    f"{deg(sea.direction):.0f} deg, {sea.n_components} components, {crest}"
+                    f"{', drift' if sea.drift else ''}")  # fmt: skip
+            lines.append(text)
+        if self.sensors is not None and not self.sensors.exact:
+            units = {"position": "m", "heading": "rad", "velocity": "m/s", "yaw_rate": "rad/s"}
+            parts = []
+            for name in self.sensors.CHANNELS:
+                ch = getattr(self.sensors, name)
+                if ch.exact:
+                    continue
+                bits = [f"{name.replace('_', ' ')} noise {ch.noise_std:g} {units[name]}"]
+                if ch.bias_walk:
+                    bits.append(f"bias walk {ch.bias_walk:g}")
+                if ch.rate:
+                    bits.append(f"{ch.rate:g} Hz")
+                if ch.latency:
+                    bits.append(f"latency {ch.latency:g} s")
+                parts.append(" ".join(bits))
+            lines.append("sensors: " + "; ".join(parts))
+        a = self.actuators
+        if a is not None:
+            bits = []
+            if a.dynamic:
+                bits.append("lag " + "/".join(f"{t:g}" for t in a.time_constant) + " s")
+            if any(math.isfinite(x) for x in a.rate_limit):
+                bits.append("rate limit " + "/".join(f"{x:g}" for x in a.rate_limit))
+            if any(a.dead_band):
+                bits.append("dead band " + "/".join(f"{x:g}" for x in a.dead_band))
+            lines.append("actuators: " + (", ".join(bits) or "the clip only"))
+        lines.append(f"seed {self.seed}")
+        return "\n".join(lines)
