@@ -408,3 +408,53 @@ def test_conditions_summary_names_every_element():
                   "latency 0.02 s", "lag 0.1/0.1/0.1 s", "seed 7"):  # fmt: skip
         assert words in text, (words, text)
     assert Conditions().summary() == "seed 0"
+
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@st.composite
+def _any_conditions(draw):
+    from shoal.environment.waves import Waves
+    from shoal.environment.wind import Wind
+
+    f = st.floats
+    cur = Current(draw(f(0, 2)), draw(f(-7, 7)), speed_std=draw(f(0, 0.3)),
+                  direction_std=draw(f(0, 1)), speed_time_constant=draw(f(1, 200)))  # fmt: skip
+    gust = draw(st.sampled_from([None, "harris", "norsok"]))
+    coefficients = draw(st.sampled_from(["isherwood", "blendermann"]))
+    wind = Wind(draw(f(0, 30)), draw(f(-7, 7)), gust=gust, coefficients=coefficients)
+    try:
+        waves = Waves(hs=draw(f(0.005, 0.08)), tp=draw(f(0.6, 3.0)), direction=draw(f(-7, 7)),
+                      n_frequencies=draw(st.integers(1, 12)))  # fmt: skip
+    except ValueError:  # too steep a sea: refused with its own message
+        waves = None
+    rate = st.sampled_from([None, 100.0, 50.0, 20.0, 10.0, 1.0])
+    latency = st.sampled_from([0.0, 0.01, 0.05, 0.3])
+    sens = Sensors(*[SensorChannel(draw(f(0, 0.1)), draw(f(0, 0.05)), draw(rate), draw(latency))
+                     for _ in range(4)])  # fmt: skip
+    lag = draw(f(0.0, 0.5))
+    act = Actuators(time_constant=lag, rate_limit=draw(f(1, 100)) if lag > 0 else math.inf,
+                    dead_band=draw(f(0, 0.5)))  # fmt: skip
+    pick = draw(st.lists(st.booleans(), min_size=5, max_size=5))
+    seed = draw(st.integers(0, 2**40))
+    return Conditions(current=cur if pick[0] else None, wind=wind if pick[1] else None,
+                      waves=waves if pick[2] else None, sensors=sens if pick[3] else None,
+                      actuators=act if pick[4] else None, seed=seed)  # fmt: skip
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(cond=_any_conditions())
+def test_any_valid_conditions_run_or_report_their_divergence(cond):
+    """Whatever valid sea, sensors and actuators: the run ends finite, or its divergence is
+    reported with time, vessel and state; never an exception from inside the engine."""
+    res = simulate(_run(cond, tau_max=5.0), dataclasses.replace(_OPT, t_end=2.0))
+    if res.diverged[0]:
+        assert "diverged at t =" in res.failure_message(0)
+    else:
+        assert np.isfinite(res.records).all()
+        from shoal.engine.options import METRIC_FIELDS
+
+        acc = np.delete(res.accumulators, METRIC_FIELDS.index("min_distance"), axis=-1)
+        assert np.isfinite(acc).all()  # (one vessel has no least distance: inf)
