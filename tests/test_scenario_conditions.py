@@ -27,17 +27,17 @@ from shoal.model.actuators import Actuators
 from shoal.model.conditions import Conditions
 from shoal.model.geometry import CYBERSHIP2_HULL, Hull
 from shoal.model.sensors import SensorChannel, Sensors
-from shoal.scenario.definition import describe_scenario, paper_scenario
-from shoal.scenario.files import load_scenario, parse_scenario, read_spec
-from shoal.scenario.schema import (
+from shoal.scenario.conditions import (
     ActuatorsSpec,
     CurrentSpec,
     HullSpec,
-    ScenarioFileError,
     SensorSpec,
     WavesSpec,
     WindSpec,
 )
+from shoal.scenario.definition import describe_scenario, paper_scenario
+from shoal.scenario.files import load_scenario, parse_scenario, read_spec
+from shoal.scenario.schema import ScenarioFileError
 from shoal.scenario.toml import dump_spec, to_toml
 from shoal.study.sampling import sample_seed, sea_seed
 from shoal.study.spec import SweepFileError
@@ -512,7 +512,7 @@ def test_the_gust_band_fits_the_wind_series():
 
 def test_series_interval_bounds_the_series_as_the_engine():
     from shoal.engine.world import MAX_SERIES_POINTS as ENGINE_MAX
-    from shoal.scenario.files import MAX_SERIES_POINTS
+    from shoal.scenario.conditions import MAX_SERIES_POINTS
 
     assert MAX_SERIES_POINTS == ENGINE_MAX
     # t_end = 20 s: the engine's grid has ceil(t_end / h) + 2 points

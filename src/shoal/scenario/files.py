@@ -79,7 +79,6 @@ and user text echoed in a message is capped (:func:`clip_text`).
 from __future__ import annotations
 
 import math
-import re
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path as FilePath
@@ -103,9 +102,6 @@ from shoal.engine.options import (
     run_cost,
     step_count,
 )
-from shoal.environment.current import Current
-from shoal.environment.waves import Waves
-from shoal.environment.wind import Wind
 from shoal.guidance.path import (
     MAX_LENGTH,
     SEG_PSI0,
@@ -115,11 +111,8 @@ from shoal.guidance.path import (
     Line,
 )
 from shoal.guidance.path import Path as LeaderPath
-from shoal.model.actuators import Actuators
 from shoal.model.conditions import Conditions
 from shoal.model.disturbances import NO_DISTURBANCE, PAPER_DISTURBANCE, DisturbanceModel
-from shoal.model.geometry import CYBERSHIP2_HULL, Hull
-from shoal.model.sensors import SensorChannel, Sensors
 from shoal.model.vessel import (
     PARAMETER_SETS,
     CbarReading,
@@ -128,14 +121,13 @@ from shoal.model.vessel import (
     model_vector,
 )
 from shoal.scenario.bundled import find_scenario
+from shoal.scenario.conditions import resolve_conditions
 from shoal.scenario.definition import BaselineReading, Scenario, Scheme, Vessel
 from shoal.scenario.schema import (
     _BOM,
-    HULLS,
     MAX_RECORD_BYTES,
     ControllerSpec,
     EsoSpec,
-    HullSpec,
     LineSpec,
     PathSpec,
     ScenarioFile,
@@ -572,7 +564,7 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
 
     nominal = next((v["nominal"] for v in vessels if v["nominal"] is not None), None)
     built = _scheme_parts(spec, source, nominal, problems)
-    conditions = _conditions(spec, t_end, n_steps, problems)
+    conditions = resolve_conditions(spec, t_end, n_steps, problems)
 
     if problems.items:
         raise ScenarioFileError(source, problems.items)
@@ -750,243 +742,6 @@ def _build(
         reference=reference_of(spec, spec.name),
         conditions=conditions,
     )
-
-
-# ---------------------------------------------------------------------------
-# The conditions: [environment], [sensors], [actuators] and the hulls
-# ---------------------------------------------------------------------------
-
-MAX_SERIES_POINTS = 2_000_000
-"""Most grid points of a run's current and wind series, as the engine
-(:data:`shoal.engine.world.MAX_SERIES_POINTS`; not imported: validating needs no kernels)."""
-_AXES = ("surge", "sway", "yaw")
-
-
-def _make(cls, at: str, problems: _Problems, **values):
-    """``cls(**values)``; its ValueError (which names ``Class.field``) as a problem of that
-    dotted field (the schema has checked each value: this catches what the model adds)."""
-    try:
-        return cls(**values)
-    except ValueError as exc:
-        m = re.match(r"^\w+\.(\w+)", str(exc))
-        field = f"{at}.{m[1]}" if m and m[1] in values else at
-        problems.add(field, str(exc))
-        return None
-
-
-def _hull(ref, at: str, problems: _Problems) -> Hull | None:
-    if ref is None:
-        return CYBERSHIP2_HULL
-    if isinstance(ref, str):
-        if ref not in HULLS:
-            problems.add(
-                at,
-                f"unknown hull {clip_text(repr(ref))}; expected one of {', '.join(HULLS)} or a "
-                "table of length, beam, draft, frontal_area, lateral_area",
-            )
-            return None
-        return HULLS[ref]
-    assert isinstance(ref, HullSpec)
-    return _make(Hull, at, problems, **ref.model_dump())
-
-
-def _whole_steps(value: float, dt: float) -> int | None:
-    """value / dt as a whole number of steps (>= 1), or None if it is not one."""
-    if _record_ratio_problem(value, dt):
-        return None
-    return step_count(value, dt)
-
-
-def _check_waves(w, at: str, problems: _Problems) -> bool:
-    """The spectrum's parameters, every problem at once (the model checks them too but says
-    only the first): hs and tp; for Pierson-Moskowitz hs (with or without tp) or wind_speed.
-    Returns whether they are fine."""
-    before = len(problems.items)
-    if w.spectrum == "pierson-moskowitz":
-        if w.wind_speed is not None:
-            for key in ("hs", "tp"):
-                if getattr(w, key) is not None:
-                    problems.add(
-                        f"{at}.{key}",
-                        "a Pierson-Moskowitz sea is given by hs (and tp), or by wind_speed; "
-                        f"expected one of the two, got both ({key} and wind_speed)",
-                    )
-        elif w.hs is None:
-            problems.add(
-                f"{at}.hs",
-                "required field is missing: spectrum = 'pierson-moskowitz' needs hs (m, with "
-                "or without tp) or wind_speed (m/s at 19.5 m)",
-            )
-    else:
-        if w.wind_speed is not None:
-            problems.add(
-                f"{at}.wind_speed",
-                f"spectrum = {w.spectrum!r} is given by hs and tp; wind_speed is for "
-                "spectrum = 'pierson-moskowitz'",
-            )
-        for key, what in (("hs", "significant wave height (m)"), ("tp", "peak period (s)")):
-            if getattr(w, key) is None:
-                problems.add(
-                    f"{at}.{key}",
-                    f"required field is missing (the {what}); spectrum = {w.spectrum!r} needs "
-                    "hs and tp",
-                )
-    if w.gamma is not None and w.spectrum != "jonswap":
-        problems.add(
-            f"{at}.gamma",
-            f"gamma is JONSWAP's peak enhancement; expected spectrum = 'jonswap' (got "
-            f"{w.spectrum!r}) or no gamma",
-        )
-    if w.n_directions > 1 and w.spreading is None:
-        problems.add(
-            f"{at}.n_directions",
-            f"{w.n_directions} directions need a spreading exponent; expected spreading "
-            "(e.g. 2) or n_directions = 1 (long-crested waves)",
-        )
-    if w.spreading is not None and w.n_directions == 1:
-        problems.add(
-            f"{at}.spreading",
-            "spreading needs several directions; expected n_directions > 1 (e.g. 10), or no "
-            "spreading (long-crested waves)",
-        )
-    return len(problems.items) == before
-
-
-def _sensor(spec, at: str, dt: float, t_end: float, problems: _Problems) -> SensorChannel:
-    if spec is None:
-        return SensorChannel()
-    if spec.rate is not None:
-        period = 1.0 / spec.rate
-        steps = _whole_steps(period, dt)
-        if steps is None:
-            k = max(1, round(period / dt)) if math.isfinite(period / dt) else 1
-            problems.add(
-                f"{at}.rate",
-                f"{spec.rate:g} Hz is a sample every {period:.6g} s, {period / dt:.6g} steps of "
-                f"simulation.dt ({dt:g} s); expected a rate whose period is a whole number of "
-                f"steps (1 / rate a whole multiple of dt), e.g. {1.0 / (k * dt):.6g} Hz",
-            )
-        elif period > t_end:
-            problems.add(
-                f"{at}.rate",
-                f"{spec.rate:g} Hz is one sample every {period:g} s, longer than t_end "
-                f"({t_end:g} s); expected at least 1 / t_end",
-            )
-    if spec.latency > 0:
-        if _whole_steps(spec.latency, dt) is None:
-            problems.add(
-                f"{at}.latency",
-                f"{spec.latency:g} s is {spec.latency / dt:.6g} steps of simulation.dt "
-                f"({dt:g} s); expected a whole number of steps (a whole multiple of dt)",
-            )
-        elif spec.latency >= t_end:
-            problems.add(
-                f"{at}.latency",
-                f"{spec.latency:g} s: no measurement would arrive before t_end ({t_end:g} s); "
-                "expected a latency below t_end",
-            )
-    channel = _make(SensorChannel, at, problems, **spec.model_dump())
-    return channel if channel is not None else SensorChannel()
-
-
-def _actuators(spec, tau_max: list, problems: _Problems) -> Actuators | None:
-    rate = tuple(math.inf if r == "none" else r for r in spec.rate_limit)
-    need_lag = [a for a, r, t in zip(_AXES, rate, spec.time_constant, strict=True)
-                if math.isfinite(r) and t == 0]  # fmt: skip
-    if need_lag:
-        problems.add(
-            "actuators.rate_limit",
-            f"a rate limit needs a lag: time_constant of {', '.join(need_lag)} is 0; expected "
-            "actuators.time_constant > 0 there (e.g. 0.1 s), or rate_limit 'none'",
-        )
-    least = [min(t[j] for t in tau_max) for j in range(3)]
-    mute = [f"{a} ({d:g} >= {m:g})" for a, d, m in zip(_AXES, spec.dead_band, least, strict=True)
-            if d >= m]  # fmt: skip
-    if mute:
-        problems.add(
-            "actuators.dead_band",
-            f"at or above the actuator limit tau_max in {', '.join(mute)}: that thruster would "
-            "never act; expected a dead band below tau_max",
-        )
-    if need_lag:
-        return None
-    return _make(
-        Actuators,
-        "actuators",
-        problems,
-        time_constant=tuple(spec.time_constant),
-        rate_limit=rate,
-        dead_band=tuple(spec.dead_band),
-    )
-
-
-def _conditions(
-    spec: ScenarioFile, t_end: float, n_steps: int, problems: _Problems
-) -> Conditions | None:
-    """The scenario's :class:`Conditions`, or None when the file has none of [environment],
-    [sensors], [actuators] and a hull (the paper's idealised world)."""
-    env, sens, act = spec.environment, spec.sensors, spec.actuators
-    hull_refs = [v.hull if v.hull is not None else spec.fleet.hull for v in spec.vessels]
-    hull_fields = [
-        f"vessels.{i + 1}.hull" if v.hull is not None else "fleet.hull"
-        for i, v in enumerate(spec.vessels)
-    ]
-    if env is None and sens is None and act is None and all(h is None for h in hull_refs):
-        return None
-    dt = spec.simulation.dt
-    ok = 1 <= n_steps <= MAX_STEPS  # else dt is reported already; rates need a sane dt
-    parts: dict[str, Any] = {}
-    if env is not None:
-        parts["seed"] = env.seed
-        parts["series_interval"] = env.series_interval
-        ratio = t_end / env.series_interval
-        points = math.ceil(ratio) + 2 if math.isfinite(ratio) else math.inf  # the engine's grid
-        if not points <= MAX_SERIES_POINTS:
-            problems.add(
-                "environment.series_interval",
-                f"{env.series_interval:g} s gives {points:.4g} grid points of the current's and "
-                f"wind's series over t_end = {t_end:g} s; expected at most "
-                f"{MAX_SERIES_POINTS:,} (a larger interval: they vary slowly, 0.1 s is the "
-                "default)",
-            )
-        if env.current is not None:
-            parts["current"] = _make(
-                Current, "environment.current", problems, **env.current.model_dump()
-            )
-        if env.wind is not None:
-            parts["wind"] = _make(Wind, "environment.wind", problems, **env.wind.model_dump())
-            nyquist = 0.5 / env.series_interval
-            if env.wind.gust is not None and env.wind.gust_max_frequency > nyquist:
-                problems.add(
-                    "environment.wind.gust_max_frequency",
-                    f"{env.wind.gust_max_frequency:g} Hz is above half the sampling rate of "
-                    f"the wind's series ({nyquist:g} Hz, environment.series_interval = "
-                    f"{env.series_interval:g} s); expected at most {nyquist:g} Hz, or "
-                    f"series_interval at most {0.5 / env.wind.gust_max_frequency:g} s",
-                )
-        if env.waves is not None:
-            parts["waves"] = (
-                _make(Waves, "environment.waves", problems, **env.waves.model_dump())
-                if _check_waves(env.waves, "environment.waves", problems)
-                else None
-            )
-    if sens is not None and ok:
-        parts["sensors"] = Sensors(
-            **{
-                name: _sensor(getattr(sens, name), f"sensors.{name}", dt, t_end, problems)
-                for name in Sensors.CHANNELS
-            }
-        )
-    if act is not None:
-        tau_max = [v.tau_max if v.tau_max is not None else spec.fleet.tau_max
-                   for v in spec.vessels]  # fmt: skip
-        parts["actuators"] = _actuators(act, tau_max, problems)
-    hulls = [_hull(ref, at, problems) for ref, at in zip(hull_refs, hull_fields, strict=True)]
-    if all(h is not None for h in hulls):
-        parts["hull"] = hulls[0] if all(h == hulls[0] for h in hulls) else tuple(hulls)
-    if any(v is None for v in parts.values()):
-        return None  # its problems are reported
-    return _make(Conditions, "environment", problems, **parts)
 
 
 def _scheme_names(spec: ScenarioFile) -> list[str]:

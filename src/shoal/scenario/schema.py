@@ -5,7 +5,6 @@ expected.
 
 from __future__ import annotations
 
-import dataclasses
 import difflib
 import math
 import re
@@ -17,32 +16,44 @@ from typing import Annotated, Any, Literal
 from pydantic import (
     AfterValidator,
     BaseModel,
-    BeforeValidator,
-    ConfigDict,
-    Discriminator,
     Field,
-    PlainValidator,
-    Tag,
     ValidationError,
     field_validator,
 )
 
-from shoal.environment import waves as _waves
-from shoal.environment import wind as _wind
-from shoal.environment.current import Current
 from shoal.guidance.path import (
     MAX_LENGTH,
     MAX_SPEED,
-    MAX_TURN,
     MIN_RADIUS,
     MIN_SPEED,
 )
-from shoal.model.conditions import Conditions
 from shoal.model.disturbances import MONOMIALS
-from shoal.model.geometry import CYBERSHIP2_HULL, Hull
-from shoal.model.sensors import SensorChannel
 from shoal.model.vessel import (
     PARAMETER_SETS,
+)
+from shoal.scenario.conditions import (
+    ActuatorsSpec,
+    EnvironmentSpec,
+    HullRef,
+    SensorsSpec,
+)
+from shoal.scenario.quantities import (
+    MAX_MAGNITUDE,
+    Angle,
+    NonNegative,
+    Num,
+    Pose,
+    Positive,
+    PosTriple,
+    Vec2or3,
+    Vec3,
+    _bounded,
+    _either,
+    _Model,
+    _tag_str_or_list,
+    _tag_str_or_table,
+    clip_text,
+    parse_quantity,
 )
 
 __all__ = [
@@ -52,22 +63,14 @@ __all__ = [
     "MAX_RECORD_BYTES",
     "MAX_MAGNITUDE",
     "clip_text",
+    "parse_quantity",
 ]
 
 
 PAPER_SCHEME_NAMES = ("SC-ESO", "ESO", "HGO", "none")
 MAX_RECORD_BYTES = 4 * 2**30
 """Most memory the recorded time series of a scenario may need (bytes)."""
-MAX_MAGNITUDE = 1.0e15
-"""Largest magnitude of any number in a scenario file: products of two stay far from overflow."""
-_ECHO = 80  # characters of user text echoed in a message
 _BOM = "\ufeff"
-
-
-def clip_text(text: str, limit: int = _ECHO) -> str:
-    """``text`` as is up to ``limit`` characters, else its start + ``"... (N characters)"``."""
-    text = str(text)
-    return text if len(text) <= limit else f"{text[:limit]}... ({len(text):,} characters)"
 
 
 # ---------------------------------------------------------------------------
@@ -110,103 +113,6 @@ def _restore_error(cls, source: str, problems: list) -> ScenarioFileError:
     err.source, err.problems = source, list(problems)
     ValueError.__init__(err, str(err))
     return err
-
-
-# ---------------------------------------------------------------------------
-# Numbers with pi and deg
-# ---------------------------------------------------------------------------
-
-_QUANTITY = re.compile(
-    r"^\s*(?P<sign>[+-])?\s*(?P<num>(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?)?\s*\*?\s*"
-    r"(?P<unit>pi|deg)?\s*(/\s*(?P<den>(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?))?\s*$"
-)
-_QUANTITY_HELP = "a number, or a string such as '40 pi', '-pi/2' or '1 deg'"
-
-
-def parse_quantity(text: str) -> float:
-    """``"40 pi"`` -> 40 pi, ``"-pi/2"`` -> -pi/2, ``"1 deg"`` -> radians(1), ``"2.5"`` -> 2.5."""
-    m = _QUANTITY.match(text)
-    if not m or not (m["num"] or m["unit"]):
-        raise ValueError(f"expected {_QUANTITY_HELP}, got {clip_text(repr(text))}")
-    value = float(m["num"]) if m["num"] else 1.0
-    if m["unit"] == "pi":
-        value = value * math.pi
-    elif m["unit"] == "deg":
-        value = math.radians(value)
-    if m["den"]:
-        den = float(m["den"])
-        if den == 0:
-            raise ValueError(f"division by zero in {clip_text(repr(text))}")
-        value = value / den
-    if m["sign"] == "-":
-        value = -value
-    if not math.isfinite(value):  # "1e400", "1e308 pi"
-        raise ValueError(f"{clip_text(repr(text))} overflows; expected a finite number")
-    return value
-
-
-def _number_in(value: Any) -> Any:
-    if isinstance(value, bool):
-        raise ValueError(f"expected {_QUANTITY_HELP}, got a boolean")
-    if isinstance(value, str):
-        return parse_quantity(value)
-    return value
-
-
-def _triple_in(value: Any) -> Any:
-    """A single number stands for the same value on all three axes."""
-    if isinstance(value, int | float | str) and not isinstance(value, bool):
-        return [value, value, value]
-    return value
-
-
-def _bounded(**bounds) -> Any:
-    """A number (or a string with pi or deg) within ``bounds`` (Pydantic's gt, ge, lt, le)."""
-    return Annotated[float, BeforeValidator(_number_in), Field(strict=True, **bounds)]
-
-
-_M = MAX_MAGNITUDE
-Num = _bounded(ge=-_M, le=_M)
-Positive = _bounded(gt=0, le=_M)
-NonNegative = _bounded(ge=0, le=_M)
-# positions (m) and headings (rad): beyond these float64 loses the engine's resolution
-Coord = _bounded(ge=-MAX_LENGTH, le=MAX_LENGTH)
-Angle = _bounded(ge=-MAX_TURN, le=MAX_TURN)
-Vec3 = tuple[Num, Num, Num]
-Pose = tuple[Coord, Coord, Angle]
-Vec2or3 = Annotated[list[Num], Field(min_length=2, max_length=3)]
-PosTriple = Annotated[tuple[Positive, Positive, Positive], BeforeValidator(_triple_in)]
-
-
-def _either(*choices: tuple[str, Any], test, message: str):
-    """A union whose member is picked by ``test(value)`` -> tag (errors name one member)."""
-    members = tuple(Annotated[tp, Tag(tag)] for tag, tp in choices)
-    return Annotated[
-        typing.Union[members],  # noqa: UP007 (a runtime-built union)
-        Discriminator(test, custom_error_type="invalid_choice", custom_error_message=message),
-    ]
-
-
-def _tag_str_or_table(value: Any) -> str | None:
-    if isinstance(value, str):
-        return "~name"
-    if isinstance(value, Mapping | BaseModel):
-        return "~table"
-    return None
-
-
-def _tag_str_or_list(value: Any) -> str | None:
-    if isinstance(value, str):
-        return "~name"
-    if isinstance(value, list | tuple):
-        return "~list"
-    return None
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(
-        extra="forbid", allow_inf_nan=False, frozen=True, validate_default=False
-    )
 
 
 # ---------------------------------------------------------------------------
@@ -388,222 +294,6 @@ DisturbanceRef = _either(
     ("~table", DisturbanceSpec),
     test=_tag_str_or_table,
     message="expected 'paper', 'none' or a table with tau_g, tau_d and sines",
-)
-
-
-# ---------------------------------------------------------------------------
-# The sea, the sensors, the actuators and the hull (shoal.model.conditions)
-# ---------------------------------------------------------------------------
-
-
-def _default(cls, name: str) -> Any:
-    """The default of the dataclass field ``cls.name``: the file's default is the model's."""
-    f = next(f for f in dataclasses.fields(cls) if f.name == name)
-    return f.default_factory() if f.default is dataclasses.MISSING else f.default
-
-
-def _direction(value: float) -> float:
-    # bounded like the dataclasses' directions: a number of turns, not degrees by mistake
-    if abs(value) > 100.0:
-        raise ValueError(
-            f"expected a direction in rad, at most 100 in size (e.g. '30 deg' or 'pi/4'); got "
-            f"{value:.6g} rad"
-        )
-    return value
-
-
-Direction = Annotated[Num, AfterValidator(_direction)]
-_Std = NonNegative
-_MAX_COUNT = 10**9
-
-
-def _none_word(value: Any) -> Any:
-    """The word "none" (any case) stands for no value (TOML has no null)."""
-    return None if isinstance(value, str) and value.strip().lower() == "none" else value
-
-
-class CurrentSpec(_Model):
-    """[environment.current]: a uniform current (:class:`shoal.environment.current.Current`):
-    speed (m/s), direction it flows towards (rad from north towards east, e.g. "30 deg"), and
-    the slow variation of speed and direction (standard deviations, correlation times (s),
-    limits; none: constant)."""
-
-    speed: NonNegative = Field(description="the current's mean speed (m/s)")
-    direction: Direction = _default(Current, "direction")
-    speed_std: _Std = _default(Current, "speed_std")
-    speed_time_constant: Positive = _default(Current, "speed_time_constant")
-    speed_limit: Positive | None = _default(Current, "speed_limit")
-    direction_std: _Std = _default(Current, "direction_std")
-    direction_time_constant: Positive = _default(Current, "direction_time_constant")
-    direction_limit: Positive | None = _default(Current, "direction_limit")
-
-
-_Wind = _wind.Wind
-
-
-class WindSpec(_Model):
-    """[environment.wind]: the wind at 10 m (:class:`shoal.environment.wind.Wind`): mean speed
-    (m/s), the direction the air moves towards (rad; a wind from the north has direction
-    "180 deg"), gusts ("harris", "norsok" or "none"), slow variation, load coefficients."""
-
-    speed: _bounded(ge=0, le=_wind.MAX_SPEED) = Field(description="the mean wind speed U_10 (m/s)")
-    direction: Direction = _default(_Wind, "direction")
-    gust: Annotated[
-        Literal[_wind.GUST_SPECTRA] | None,  # type: ignore[valid-type]
-        BeforeValidator(_none_word),
-    ] = _default(_Wind, "gust")
-    gust_components: Annotated[int, Field(strict=True, ge=1, le=10_000)] = _default(
-        _Wind, "gust_components"
-    )
-    slow_speed_std: _bounded(ge=0, le=_wind.MAX_SPEED) = _default(_Wind, "slow_speed_std")
-    slow_speed_time_constant: Positive = _default(_Wind, "slow_speed_time_constant")
-    slow_direction_std: _bounded(ge=0, le=10) = _default(_Wind, "slow_direction_std")
-    slow_direction_time_constant: Positive = _default(_Wind, "slow_direction_time_constant")
-    coefficients: Literal[_wind.COEFFICIENTS] = _default(_Wind, "coefficients")  # type: ignore[valid-type]
-    blendermann_type: Literal[_wind.BLENDERMANN_TYPES] = _default(  # type: ignore[valid-type]
-        _Wind, "blendermann_type"
-    )
-    air_density: _bounded(gt=0, le=5) = _default(_Wind, "air_density")
-    # Hz: the gusts' band; its top at most half the series' sampling rate (series_interval)
-    gust_min_frequency: Positive = _default(_Wind, "gust_min_frequency")
-    gust_max_frequency: _bounded(gt=0, le=1000) = _default(_Wind, "gust_max_frequency")
-
-
-_Waves = _waves.Waves
-
-
-class WavesSpec(_Model):
-    """[environment.waves]: an irregular sea (:class:`shoal.environment.waves.Waves`): the
-    spectrum with hs (m) and tp (s) (or, for "pierson-moskowitz", wind_speed (m/s)), the
-    direction the waves travel towards (rad), spreading, components, mean drift."""
-
-    spectrum: Literal[_waves.SPECTRA] = _default(_Waves, "spectrum")  # type: ignore[valid-type]
-    hs: _bounded(gt=0, le=_waves.MAX_HS) | None = _default(_Waves, "hs")
-    tp: _bounded(gt=0, le=_waves.MAX_TP) | None = _default(_Waves, "tp")
-    wind_speed: Positive | None = _default(_Waves, "wind_speed")
-    gamma: _bounded(ge=1, le=7) | None = _default(_Waves, "gamma")
-    direction: Direction = _default(_Waves, "direction")
-    spreading: Positive | None = _default(_Waves, "spreading")
-    n_frequencies: Annotated[int, Field(strict=True, ge=1, le=2000)] = _default(
-        _Waves, "n_frequencies"
-    )
-    n_directions: Annotated[int, Field(strict=True, ge=1, le=200)] = _default(
-        _Waves, "n_directions"
-    )
-    drift: Annotated[bool, Field(strict=True)] = _default(_Waves, "drift")
-    water_density: Positive = _default(_Waves, "water_density")
-    gravity: Positive = _default(_Waves, "gravity")
-    # rad/s: the components' band; omitted: from the spectrum
-    omega_min: _bounded(gt=0, le=100) | None = _default(_Waves, "omega_min")
-    omega_max: _bounded(gt=0, le=100) | None = _default(_Waves, "omega_max")
-
-
-SEED_FROM_SAMPLE = "sample"
-"""``environment.seed = "sample"`` in a sweep's [set]: each Monte-Carlo sample its own sea."""
-
-
-def _seed_in(value: Any) -> Any:
-    if value == SEED_FROM_SAMPLE:
-        raise ValueError(
-            "'sample' takes each Monte-Carlo sample's own sea, in a sweep file's [set] only "
-            '("environment.seed" = "sample"); in a scenario file give a whole number >= 0'
-        )
-    return value
-
-
-class EnvironmentSpec(_Model):
-    """[environment]: the sea (current, wind, waves), the seed of every random part (sea and
-    sensor noise) and the grid interval (s) of the current's and wind's time series."""
-
-    seed: Annotated[int, BeforeValidator(_seed_in), Field(strict=True, ge=0, lt=2**63)] = 0
-    series_interval: Positive = _default(Conditions, "series_interval")
-    current: CurrentSpec | None = None
-    wind: WindSpec | None = None
-    waves: WavesSpec | None = None
-
-
-class SensorSpec(_Model):
-    """One instrument (:class:`shoal.model.sensors.SensorChannel`): white-noise standard
-    deviation and bias random walk (its units, per sqrt(s)), rate (Hz; omitted: every step)
-    and latency (s). 1 / rate and latency must be whole numbers of simulation.dt."""
-
-    noise_std: NonNegative = _default(SensorChannel, "noise_std")
-    bias_walk: NonNegative = _default(SensorChannel, "bias_walk")
-    rate: Positive | None = _default(SensorChannel, "rate")
-    latency: NonNegative = _default(SensorChannel, "latency")
-
-
-class SensorsSpec(_Model):
-    """[sensors.*]: GNSS position (m), heading (rad), GNSS velocity (m/s), gyro yaw rate (rad/s);
-    an instrument left out measures exactly."""
-
-    position: SensorSpec | None = None
-    heading: SensorSpec | None = None
-    velocity: SensorSpec | None = None
-    yaw_rate: SensorSpec | None = None
-
-
-def _rate_limit_in(value: Any) -> float | str:
-    """A rate limit: a number > 0 (or a string with pi or deg), or "none" (no limit)."""
-    if _none_word(value) is None:
-        return "none"
-    value = _number_in(value)
-    if not isinstance(value, int | float) or not (math.isfinite(value) and 0 < value <= _M):
-        raise ValueError(
-            f"expected a rate limit > 0 (at most {_M:g}) or 'none' (no limit); got "
-            f"{clip_text(repr(value))}"
-        )
-    return float(value)
-
-
-NoneOrPositive = Annotated[float | str, PlainValidator(_rate_limit_in)]
-
-
-class ActuatorsSpec(_Model):
-    """[actuators]: per channel (a number, or [surge, sway, yaw]): the lag time_constant (s;
-    0: none), rate_limit (N/s, N/s, N m/s; "none": no limit; needs a lag) and dead_band
-    (N, N, N m)."""
-
-    time_constant: Annotated[
-        tuple[NonNegative, NonNegative, NonNegative], BeforeValidator(_triple_in)
-    ] = (0.0, 0.0, 0.0)
-    rate_limit: Annotated[
-        tuple[NoneOrPositive, NoneOrPositive, NoneOrPositive], BeforeValidator(_triple_in)
-    ] = ("none", "none", "none")
-    dead_band: Annotated[
-        tuple[NonNegative, NonNegative, NonNegative], BeforeValidator(_triple_in)
-    ] = (0.0, 0.0, 0.0)
-
-
-class HullSpec(_Model):
-    """A hull given as values (:class:`shoal.model.geometry.Hull`; m, m^2)."""
-
-    length: Positive = Field(description="length overall L_oa (m)")
-    beam: Positive = Field(description="beam B (m)")
-    draft: Positive = Field(description="draft T (m)")
-    frontal_area: Positive = Field(description="frontal projected area above water (m^2)")
-    lateral_area: Positive = Field(description="lateral projected area above water (m^2)")
-    superstructure_area: NonNegative = _default(Hull, "superstructure_area")
-    lateral_perimeter: NonNegative = _default(Hull, "lateral_perimeter")
-    lateral_centroid: NonNegative = _default(Hull, "lateral_centroid")
-    masts: Annotated[int, Field(strict=True, ge=0, le=1000)] = _default(Hull, "masts")
-    centroid_height: NonNegative = _default(Hull, "centroid_height")
-    centroid_offset: Num = _default(Hull, "centroid_offset")
-    source: Annotated[str, Field(max_length=2000)] = "given in the scenario file"
-
-
-HULLS = {"cybership2": CYBERSHIP2_HULL}
-"""The hulls a scenario file may name (``[fleet] hull = "cybership2"``)."""
-HULL_NAMES = tuple(HULLS)
-
-HullRef = _either(
-    ("~name", str),
-    ("~table", HullSpec),
-    test=_tag_str_or_table,
-    message=(
-        f"expected the name of a hull ({', '.join(HULL_NAMES)}) or a table of length, beam, "
-        "draft, frontal_area, lateral_area (and the optional Hull fields)"
-    ),
 )
 
 

@@ -17,10 +17,9 @@ from pydantic import (
 from shoal.model.disturbances import MONOMIALS, NO_DISTURBANCE, PAPER_DISTURBANCE, DisturbanceModel
 from shoal.model.geometry import CYBERSHIP2_HULL, Hull
 from shoal.model.vessel import PARAMETER_SETS, VesselParameters
+from shoal.scenario.conditions import HULLS, SEED_FROM_SAMPLE
 from shoal.scenario.files import parse_scenario, resolve
 from shoal.scenario.schema import (
-    HULLS,
-    SEED_FROM_SAMPLE,
     ScenarioFile,
     ScenarioFileError,
     parse_quantity,

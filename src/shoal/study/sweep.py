@@ -87,8 +87,9 @@ from pydantic import (
 )
 
 from shoal.scenario.bundled import find_scenario
+from shoal.scenario.conditions import SEED_FROM_SAMPLE
 from shoal.scenario.files import _absolute_plugin_files, read_spec
-from shoal.scenario.schema import SEED_FROM_SAMPLE, ScenarioFileError
+from shoal.scenario.schema import ScenarioFileError
 from shoal.study.check import _check_cases, _vessel_counts
 from shoal.study.design import Parameter, Sweep, _column_type
 from shoal.study.fingerprint import EXTREMES_SCANNED, _scan_draws
