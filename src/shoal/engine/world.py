@@ -34,6 +34,8 @@ from shoal.environment.waves import (
     wave_vector,
 )
 from shoal.environment.wind import WIND_SIZE, wind_load, wind_vector
+from shoal.model.conditions import MAX_SERIES_POINTS
+from shoal.model.sensors import Sensors
 
 __all__ = ["pack_world", "WORLD_HELD_SIZE", "WORLD_NX"]
 
@@ -60,11 +62,7 @@ H_SLAST = H_SBIAS + 6  # index of the last sample of each instrument (4)
 WORLD_HELD_SIZE = H_SLAST + 4
 
 # which state components each instrument measures: (first meas index, count)
-_INSTRUMENTS = ("position", "heading", "velocity", "yaw_rate")
-
-
-MAX_SERIES_POINTS = 2_000_000
-"""Most grid points of a run's current and wind series (32 MB a run)."""
+_INSTRUMENTS = Sensors.CHANNELS  # instrument g of the world vector and of held
 
 
 def _grid(options: SimulationOptions, interval: float) -> np.ndarray:

@@ -22,7 +22,11 @@ from shoal.model.actuators import Actuators
 from shoal.model.geometry import CYBERSHIP2_HULL, Hull
 from shoal.model.sensors import Sensors
 
-__all__ = ["Conditions"]
+__all__ = ["Conditions", "MAX_SERIES_POINTS"]
+
+MAX_SERIES_POINTS = 2_000_000
+"""Most grid points of a run's current and wind series (ceil(t_end / series_interval) + 2;
+32 MB a run), checked by the scenario file and by the engine."""
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ from shoal.environment.current import Current
 from shoal.environment.waves import Waves
 from shoal.environment.wind import Wind
 from shoal.model.actuators import Actuators
-from shoal.model.conditions import Conditions
+from shoal.model.conditions import MAX_SERIES_POINTS, Conditions
 from shoal.model.geometry import CYBERSHIP2_HULL, Hull
 from shoal.model.sensors import SensorChannel, Sensors
 from shoal.scenario.quantities import (
@@ -268,9 +268,6 @@ HullRef = _either(
 )
 
 
-MAX_SERIES_POINTS = 2_000_000
-"""Most grid points of a run's current and wind series, as the engine
-(:data:`shoal.engine.world.MAX_SERIES_POINTS`; not imported: validating needs no kernels)."""
 _AXES = ("surge", "sway", "yaw")
 
 
