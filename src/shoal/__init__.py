@@ -56,6 +56,12 @@ _LAZY = {
     "Conditions": "model.conditions", "Current": "environment.current",
     "Wind": "environment.wind", "Waves": "environment.waves", "Sensors": "model.sensors",
     "SensorChannel": "model.sensors", "Actuators": "model.actuators", "Hull": "model.geometry",
+    "VirtualLeader": "guidance.formation", "LeaderFollower": "guidance.formation",
+    "Follower": "guidance.formation", "Consensus": "guidance.formation",
+    "Graph": "guidance.graph", "LEADER": "guidance.graph",
+    "Network": "model.network", "BernoulliLoss": "model.network",
+    "GilbertElliottLoss": "model.network", "EventTrigger": "model.network",
+    "Avoidance": "guidance.avoidance", "Obstacle": "guidance.avoidance",
 }  # fmt: skip
 
 

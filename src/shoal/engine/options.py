@@ -16,12 +16,21 @@ from shoal.control.controllers import Controller
 from shoal.control.observers import (
     Observer,
 )
+from shoal.guidance.avoidance import Avoidance
+from shoal.guidance.formation import (
+    Consensus,
+    FormationLaw,
+    LeaderFollower,
+    ReferenceLinks,
+    VirtualLeader,
+)
 from shoal.guidance.path import Path
 from shoal.model.conditions import Conditions
 from shoal.model.disturbances import (
     PAPER_DISTURBANCE,
     DisturbanceModel,
 )
+from shoal.model.network import Network
 from shoal.model.vessel import (
     CbarReading,
     VesselParameters,
@@ -316,6 +325,14 @@ class Run:
         tau_min: lower actuator limits; None means -tau_max.
         conditions: the sea, sensors and actuators (:class:`shoal.model.conditions.Conditions`),
             or None for the paper's idealised world (exact measurements, the clip only).
+        formation: where each vessel's reference comes from
+            (:mod:`shoal.guidance.formation`: VirtualLeader, LeaderFollower, Consensus);
+            None: the paper's virtual leader.
+        network: the links between the vessels (:class:`shoal.model.network.Network`);
+            None: every message at every step, at once, intact. Needs a formation law that
+            communicates.
+        avoidance: repulsion between the vessels and from obstacles
+            (:class:`shoal.guidance.avoidance.Avoidance`), or None.
     """
 
     nominal: Sequence[VesselParameters]
@@ -332,6 +349,9 @@ class Run:
     label: str = "run"
     tau_min: np.ndarray | None = None
     conditions: Conditions | None = None
+    formation: FormationLaw | None = None
+    network: Network | None = None
+    avoidance: Avoidance | None = None
 
     def __post_init__(self) -> None:
         n = len(self.nominal)
@@ -372,7 +392,41 @@ class Run:
                     f"{type(self.conditions).__name__}"
                 )
             self.conditions.hulls(n)  # one hull per vessel, or one for all
+        if self.formation is not None:
+            if not isinstance(self.formation, VirtualLeader | LeaderFollower | Consensus):
+                raise TypeError(
+                    "formation must be a shoal.VirtualLeader, LeaderFollower or Consensus, or "
+                    f"None, got {type(self.formation).__name__}"
+                )
+            self.formation.links(self.offsets)  # checks indices and reachability
+        if self.network is not None:
+            if not isinstance(self.network, Network):
+                raise TypeError(
+                    f"network must be a shoal.Network or None, got {type(self.network).__name__}"
+                )
+            if self.formation is None or not self.formation.communicates:
+                raise ValueError(
+                    "network: this run's formation law sends no messages (the virtual leader); "
+                    "use a LeaderFollower or Consensus formation, or drop the network"
+                )
+        if self.avoidance is not None and not isinstance(self.avoidance, Avoidance):
+            raise TypeError(
+                f"avoidance must be a shoal.Avoidance or None, got {type(self.avoidance).__name__}"
+            )
 
     @property
     def n_vessels(self) -> int:
         return len(self.nominal)
+
+    @property
+    def cooperative(self) -> bool:
+        """Whether the run needs the network kernel: a formation law other than the
+        virtual leader's, a network, or collision avoidance."""
+        law = self.formation
+        return (law is not None and not isinstance(law, VirtualLeader)) or (
+            self.network is not None or self.avoidance is not None
+        )
+
+    def reference_links(self) -> ReferenceLinks:
+        """Where each vessel's reference comes from (:class:`ReferenceLinks`)."""
+        return (self.formation or VirtualLeader()).links(self.offsets)

@@ -12,11 +12,23 @@ with S(r) = [[0, -r, 0], [r, 0, 0], [0, 0, 0]] (S(r)^2 = -r^2 diag(1, 1, 0)).
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 
 from shoal.engine.jit import kernel
 
-__all__ = ["desired_state", "desired_trajectory"]
+__all__ = [
+    "desired_state",
+    "desired_trajectory",
+    "ReferenceLinks",
+    "VirtualLeader",
+    "Follower",
+    "LeaderFollower",
+    "Consensus",
+    "FormationLaw",
+]
 
 
 @kernel
@@ -64,3 +76,190 @@ def desired_trajectory(path, eps, t):
         leader_state(table, table.shape[0], path.speed, tk, lead)
         desired_state(lead, eps, out[k])
     return out[:, 0:3], out[:, 3:6], out[:, 6:9]
+
+
+# ---------------------------------------------------------------------------
+# Formation laws: where each vessel's reference comes from
+# ---------------------------------------------------------------------------
+#
+# Every law is one mechanism, a reference fused from the vessel's sources (Ren and Beard
+# 2008, Ch. 7; the graph-based formation of AFCS): vessel i with pinning weight b_i and
+# in-neighbours j (weights a_ij) tracks the weighted mean
+#
+#     eta_r,i = (b_i eta_d,i(leader) + sum_j a_ij eta_d(m_j, delta_ij)) / (b_i + sum_j a_ij)
+#
+# (and the same for its first and second derivatives), where eta_d(m, delta) is
+# :func:`desired_state` applied to the last message m_j received from j, as if j were a
+# leader and delta_ij the offset of i in j's frame. Headings are averaged as angles.
+
+
+@dataclass(frozen=True)
+class ReferenceLinks:
+    """A formation law resolved for a fleet: where each vessel's reference comes from.
+
+    Attributes:
+        pin: b_i per vessel (0: it does not know the virtual leader).
+        senders: per receiver, (sender j, weight a_ij, delta_ij (3,)) triples: delta_ij is
+            the receiver's offset in the sender's frame (m, m, rad).
+        slots: the ideal formation, eps_i per vessel (n, 3) in the virtual leader's frame:
+            what the formation error (eta_e) and the metrics are measured against.
+    """
+
+    pin: np.ndarray
+    senders: tuple[tuple[tuple[int, float, np.ndarray], ...], ...]
+    slots: np.ndarray
+
+    @property
+    def n_links(self) -> int:
+        return sum(len(s) for s in self.senders)
+
+    def graph(self):
+        """The communication graph these links use (:class:`shoal.guidance.graph.Graph`)."""
+        from shoal.guidance.graph import LEADER, Graph
+
+        n = len(self.pin)
+        edges = [(LEADER, i, float(b)) for i, b in enumerate(self.pin) if b > 0]
+        edges += [(j, i, a) for i, s in enumerate(self.senders) for j, a, _ in s]
+        return Graph(n, tuple(edges))
+
+
+def _relative_offset(eps_i, eps_j) -> np.ndarray:
+    """delta_ij: i's slot in j's frame, from the two slots in the leader's frame."""
+    c, s = math.cos(eps_j[2]), math.sin(eps_j[2])
+    dx, dy = eps_i[0] - eps_j[0], eps_i[1] - eps_j[1]
+    return np.array([c * dx + s * dy, -s * dx + c * dy, eps_i[2] - eps_j[2]])
+
+
+@dataclass(frozen=True)
+class VirtualLeader:
+    """Every vessel tracks its slot eta_t + R(psi_t) eps_i behind the virtual leader
+    (Fu et al. 2021, Eq. 4): no messages between vessels (the paper's law)."""
+
+    def links(self, offsets) -> ReferenceLinks:
+        eps = np.asarray(offsets, dtype=float)
+        n = len(eps)
+        return ReferenceLinks(np.ones(n), tuple(() for _ in range(n)), eps.copy())
+
+    @property
+    def communicates(self) -> bool:
+        return False
+
+
+@dataclass(frozen=True)
+class Follower:
+    """Vessel ``vessel`` keeps distance ``distance`` (m) at bearing ``bearing`` (rad, from
+    the leader's heading, positive to port) from vessel ``leader``, on the leader's
+    heading: the l-psi law (Desai, Ostrowski, Kumar 1998; AFCS leaderFollower.m)::
+
+        p_r = p_L + l R(psi_L) [cos(beta), sin(beta)],    psi_r = psi_L
+
+    with p_L, psi_L as last received from the leader vessel (0-based indices).
+    """
+
+    vessel: int
+    leader: int
+    distance: float
+    bearing: float
+
+    def __post_init__(self) -> None:
+        for name in ("vessel", "leader"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
+                raise ValueError(f"Follower.{name} must be a vessel index >= 0, got {v!r}")
+        if self.vessel == self.leader:
+            raise ValueError(f"Follower: vessel {self.vessel} cannot follow itself")
+        for name in ("distance", "bearing"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ValueError(f"Follower.{name} must be a finite number, got {v!r}")
+        if not self.distance > 0:
+            raise ValueError(f"Follower.distance must be positive (m), got {self.distance!r}")
+
+    @property
+    def delta(self) -> np.ndarray:
+        return np.array(
+            [self.distance * math.cos(self.bearing), self.distance * math.sin(self.bearing), 0.0]
+        )
+
+
+@dataclass(frozen=True)
+class LeaderFollower:
+    """Leader-follower formation: each follower tracks a named leader vessel by distance
+    and bearing (:class:`Follower`); a vessel that follows no one tracks its own slot
+    behind the virtual leader (eps_i), as in :class:`VirtualLeader`. The leaders must form
+    trees rooted at such vessels (no cycles)."""
+
+    followers: tuple[Follower, ...]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "followers", tuple(self.followers))
+        seen = set()
+        for f in self.followers:
+            if not isinstance(f, Follower):
+                raise TypeError(f"LeaderFollower.followers must be Follower, got {f!r}")
+            if f.vessel in seen:
+                raise ValueError(f"LeaderFollower: vessel {f.vessel} has two leaders")
+            seen.add(f.vessel)
+
+    @property
+    def communicates(self) -> bool:
+        return bool(self.followers)
+
+    def links(self, offsets) -> ReferenceLinks:
+        eps = np.asarray(offsets, dtype=float)
+        n = len(eps)
+        of = {}
+        for f in self.followers:
+            for name in ("vessel", "leader"):
+                if getattr(f, name) >= n:
+                    raise ValueError(
+                        f"LeaderFollower: {name} {getattr(f, name)} is not a vessel of this "
+                        f"fleet (0..{n - 1})"
+                    )
+            of[f.vessel] = f
+        pin = np.array([0.0 if i in of else 1.0 for i in range(n)])
+        senders = tuple(((of[i].leader, 1.0, of[i].delta),) if i in of else () for i in range(n))
+        links = ReferenceLinks(pin, senders, eps.copy())
+        links.graph().check_reachable()
+        slots = eps.copy()
+        done = {i for i in range(n) if i not in of}
+        while len(done) < n:  # ideal slots down the trees (reachable: no cycles)
+            for i, f in of.items():
+                if i not in done and f.leader in done:
+                    lj = slots[f.leader]
+                    c, s = math.cos(lj[2]), math.sin(lj[2])
+                    d = f.delta
+                    slots[i] = [lj[0] + c * d[0] - s * d[1], lj[1] + s * d[0] + c * d[1], lj[2]]
+                    done.add(i)
+        return ReferenceLinks(pin, senders, slots)
+
+
+@dataclass(frozen=True)
+class Consensus:
+    """Consensus over a directed communication graph rooted at the leader: vessel i fuses
+    the references implied by the leader (if pinned) and by each neighbour it hears, with
+    the offsets delta_ij taken from the absolute geometry (the slots eps): at consensus
+    every vessel is in its slot. See :class:`shoal.guidance.graph.Graph`."""
+
+    graph: object  # shoal.guidance.graph.Graph
+
+    @property
+    def communicates(self) -> bool:
+        return bool(self.graph.adjacency().any())
+
+    def links(self, offsets) -> ReferenceLinks:
+        eps = np.asarray(offsets, dtype=float)
+        n = len(eps)
+        g = self.graph
+        if g.n != n:
+            raise ValueError(f"Consensus: the graph has {g.n} vessels, the fleet has {n}")
+        g.check_reachable()
+        senders = tuple(
+            tuple((j, a, _relative_offset(eps[i], eps[j])) for j, a in g.senders(i))
+            for i in range(n)
+        )
+        return ReferenceLinks(g.pinning(), senders, eps.copy())
+
+
+FormationLaw = VirtualLeader | LeaderFollower | Consensus
+"""The formation laws a run may use."""
