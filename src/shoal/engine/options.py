@@ -43,6 +43,8 @@ __all__ = [
     "SimulationDiverged",
     "CHANNELS",
     "WORLD_CHANNELS",
+    "NETWORK_CHANNELS",
+    "NETWORK_METRIC_FIELDS",
     "METRIC_FIELDS",
     "MAX_STEPS",
     "step_count",
@@ -74,6 +76,26 @@ WORLD_CHANNELS: dict[str, tuple[int, str, str]] = {
 }
 """The channels recorded besides :data:`CHANNELS` for runs with conditions."""
 N_CHANNELS_WORLD = 45
+NETWORK_CHANNELS: dict[str, tuple[int, str, str]] = {
+    "eta_r": (0, "the reference the controller tracked, from the formation law", "m, m, rad"),
+    "tau_avoid": (3, "collision-avoidance force added to tau_c (body frame)", "N, N, N m"),
+    "messages": (6, "messages sent, received and lost on the way in (cumulative)", "1, 1, 1"),
+    "clearance": (9, "distance to the nearest vessel, to the nearest obstacle's edge, and the "
+                  "age of the oldest message held", "m, m, s"),
+}  # fmt: skip
+"""The channels recorded after the others (offsets relative to the first of them: after
+:data:`CHANNELS`, or after :data:`WORLD_CHANNELS` with conditions) for runs with a formation
+law that communicates, a network or collision avoidance."""
+N_CHANNELS_NETWORK = 12
+NETWORK_METRIC_FIELDS: tuple[str, ...] = (
+    "messages_sent", "messages_received", "messages_lost", "min_obstacle_clearance",
+    "time_below_safety", "collisions", "max_message_age",
+)  # fmt: skip
+"""Per-vessel network and avoidance totals (:attr:`BatchResult.network`): broadcasts sent,
+messages received and lost on the links into the vessel, the least distance to an
+obstacle's edge (m), the time (s) closer than the safety radius to a vessel or obstacle,
+the number of times it came within the collision distance, and the oldest message it used
+(s)."""
 HELD_SIZE = 20
 """Values a vessel holds between control samples: meas (8), theta_hat (3), the
 controller's output (6) and the applied tau (3)."""
