@@ -43,6 +43,17 @@ from numba import prange, types
 
 from shoal.control.controllers import wrap_angle
 from shoal.engine.jit import kernel
+from shoal.engine.network import (
+    N_AGE,
+    N_LOST,
+    N_RECV,
+    N_SENT,
+    avoidance_force,
+    clearances,
+    fused_reference,
+    network_step,
+    network_totals,
+)
 from shoal.engine.options import (
     _S_CTRL,
     _S_DT,
@@ -58,6 +69,7 @@ from shoal.engine.options import (
     _S_TRANS,
     HELD_SIZE,  # noqa: F401 (the layout of held below)
     N_CHANNELS,
+    N_CHANNELS_NETWORK,
     N_CHANNELS_WORLD,
     STATUS_NONFINITE,
     STATUS_OK,
@@ -112,11 +124,13 @@ def control(p, m, t, meas, ref, theta_hat, fleet, i, out):
 COUPLED = False  # vessels advance one by one (faster); True: the whole fleet per step
 SAMPLED = False  # continuous control; True: sampled-data control (a control period)
 WORLD = False  # the paper's world; True: conditions (sea, sensors, actuators)
+NETWORK = False  # the virtual leader; True: formation laws over a network, avoidance
 # isort: on
 # END BINDINGS
 
 NX = 9 if WORLD else 6  # plant state per vessel: eta, nu (and the applied force)
-NCH = N_CHANNELS_WORLD if WORLD else N_CHANNELS  # recorded channels per vessel
+NCB = N_CHANNELS_WORLD if WORLD else N_CHANNELS  # channels before the network's
+NCH = NCB + N_CHANNELS_NETWORK if NETWORK else NCB  # recorded channels per vessel
 
 _ARR1 = types.float64[::1]
 _ARR2 = types.float64[:, ::1]
@@ -158,6 +172,7 @@ _ADVANCE_SIGNATURE = types.void(
     _ARR3,  # series (R, G, 4): current and wind on a grid
     _ARR4,  # comps (R, V, C, VESSEL_COMPONENT_SIZE): wave components, per vessel
     _ARR4,  # hist (R, V, L, NX)
+    _ARR3,  # net (R, V, NET_SIZE): formation links, messages, avoidance (engine.network)
 )
 
 _H_MEAS, _H_TH, _H_COUT, _H_TAU = 0, 8, 11, 17  # offsets in held (HELD_SIZE per vessel)
@@ -214,8 +229,59 @@ def _time_terms(vd, sv, t):
         lead[LEADER_SIZE] = t
     if t_of[0] != t:
         desired_state(lead, vd[3], ref)
+        _fuse(vd, sv)
         time_disturbance(vd[2], t, tdist)
         t_of[0] = t
+
+
+@kernel(inline="always")
+def _no_fuse(vd, sv):
+    """The virtual leader: the reference is the ideal slot itself."""
+
+
+@kernel(inline="always")
+def _net_fuse(vd, sv):
+    """A formation law over the network: the reference fused from the leader's slot and
+    the messages held (shoal.engine.network.fused_reference) into sv[9]."""
+    fused_reference(vd[13], sv[1], sv[10], sv[9])
+
+
+@kernel(inline="always")
+def _ideal_tracked(sv):
+    return sv[1]
+
+
+@kernel(inline="always")
+def _net_tracked(sv):
+    return sv[9]
+
+
+@kernel(inline="always")
+def _no_avoid(vd, sv, v, meas, cout):
+    """No collision avoidance."""
+
+
+@kernel(inline="always")
+def _net_avoid(vd, sv, v, meas, cout):
+    """Add the repulsion (earth frame, shoal.guidance.avoidance) to the command in the body
+    frame; sv[12] keeps it (body frame) for the records."""
+    f = sv[12]
+    avoidance_force(vd[13], v, sv[11], meas, f)
+    c = meas[6]
+    s = meas[7]
+    f0 = c * f[0] + s * f[1]
+    f1 = -s * f[0] + c * f[1]
+    f[0] = f0
+    f[1] = f1
+    f[2] = 0.0
+    cout[0] += f0
+    cout[1] += f1
+
+
+if NETWORK:
+    _fuse, _tracked, _avoid = _net_fuse, _net_tracked, _net_avoid
+else:
+    _fuse, _tracked, _avoid = _no_fuse, _ideal_tracked, _no_avoid
 
 
 @kernel(inline="always")
@@ -234,6 +300,18 @@ def _world_view(rd, scr, v):
           rd[10][v], rd[11], rd[12][v])  # fmt: skip
     sv = (scr[0], scr[1][v], scr[2], scr[3], scr[4], scr[5][v], scr[6][v : v + 1], scr[7][v],
           scr[8])  # fmt: skip
+    return vd, sv
+
+
+@kernel(inline="always")
+def _net_view(rd, scr, v):
+    """:func:`_world_view` and the network: vd[13] the vessel's network row; sv[9] its
+    fused reference, sv[10] scratch, sv[11] every vessel's measurement, sv[12] its
+    avoidance force."""
+    vd = (rd[0][v], rd[1][v], rd[2][v], rd[3][v], rd[4][v], rd[5], rd[6], rd[7], rd[8], rd[9],
+          rd[10][v], rd[11], rd[12][v], rd[13][v])  # fmt: skip
+    sv = (scr[0], scr[1][v], scr[2], scr[3], scr[4], scr[5][v], scr[6][v : v + 1], scr[7][v],
+          scr[8], scr[9][v], scr[10], scr[11], scr[12][v])  # fmt: skip
     return vd, sv
 
 
@@ -286,6 +364,8 @@ else:
     _vessel_view, _measure, _step_begin, _command = (
         _paper_view, _exact_measure, _no_step_begin, _clip_command
     )  # fmt: skip
+if NETWORK:
+    _vessel_view = _net_view
 
 
 @kernel(inline="always")
@@ -405,10 +485,11 @@ def _world_rhs(vd, sv, held, v, t, xp, xo, meas, fleet, dxp, dxo):
     command it asked for (after the clip), not the force the actuators deliver."""
     m = vd[0]
     obs_p = vd[8]
-    ref, th, cout, tau_s = sv[1], sv[2], sv[3], sv[4]
+    th, cout, tau_s = sv[2], sv[3], sv[4]
     _time_terms(vd, sv, t)
     obs_estimate(obs_p, m, xo, meas, th)
-    control(vd[9], m, t, meas, ref, th, fleet, v, cout)
+    control(vd[9], m, t, meas, _tracked(sv), th, fleet, v, cout)
+    _avoid(vd, sv, v, meas, cout)
     actuator_command(vd[10], cout, vd[4], tau_s)
     _plant_world(vd, sv, t, xp, tau_s, dxp)
     obs_derivative(obs_p, m, t, xo, meas, tau_s, dxo)
@@ -477,10 +558,11 @@ def _vessel_rhs(vd, sv, held, v, t, xp, xo, meas, fleet, dxp, dxo):
     stage's state; ``meas`` is its measurement there (``held`` is not used)."""
     m = vd[0]
     obs_p = vd[8]
-    ref, th, cout, tau = sv[1], sv[2], sv[3], sv[4]
+    th, cout, tau = sv[2], sv[3], sv[4]
     _time_terms(vd, sv, t)
     obs_estimate(obs_p, m, xo, meas, th)
-    control(vd[9], m, t, meas, ref, th, fleet, v, cout)
+    control(vd[9], m, t, meas, _tracked(sv), th, fleet, v, cout)
+    _avoid(vd, sv, v, meas, cout)
     _actuate(cout, vd[4], tau)
     _plant(vd[1], vd[2], xp, tau, sv[5], meas[6], meas[7], dxp)
     obs_derivative(obs_p, m, t, xo, meas, tau, dxo)
@@ -507,7 +589,8 @@ def _sample(vd, sv, held, v, t, period, xo, meas, fleet):
     th, cout, tau = sv[2], sv[3], sv[4]
     _time_terms(vd, sv, t)
     obs_estimate(obs_p, m, xo, meas, th)
-    control(vd[9], m, t, meas, sv[1], th, fleet, v, cout)
+    control(vd[9], m, t, meas, _tracked(sv), th, fleet, v, cout)
+    _avoid(vd, sv, v, meas, cout)
     _command(vd, cout, tau)
     for k in range(8):
         held[_H_MEAS + k] = meas[k]
@@ -647,6 +730,24 @@ def _samples_due(n, settings):
     return SAMPLED and n % every == 0
 
 
+@kernel(inline="always")
+def _net_record(net, sv, v, xp, out):
+    """The network's channels of vessel v (shoal.engine.options.NETWORK_CHANNELS)."""
+    row = net[v]
+    nref = sv[9]
+    f = sv[12]
+    dv, do = clearances(net, v, xp)
+    for q in range(3):
+        out[NCB + q] = nref[q]
+        out[NCB + 3 + q] = f[q]
+    out[NCB + 6] = row[N_SENT]
+    out[NCB + 7] = row[N_RECV]
+    out[NCB + 8] = row[N_LOST]
+    out[NCB + 9] = dv if dv < np.inf else np.nan
+    out[NCB + 10] = do if do < np.inf else np.nan
+    out[NCB + 11] = row[N_AGE]
+
+
 @kernel
 def _stage(rd, scr, held, t, xs, xos, meas, fleet, dxs, dxos):
     """The fleet's derivative at (t, xs, xos): every vessel is measured and the
@@ -662,19 +763,23 @@ def _stage(rd, scr, held, t, xs, xos, meas, fleet, dxs, dxos):
 
 
 @kernel(_nrt=True)
-def _scratch(n_v):
+def _scratch(n_v, meas_all):
     """Scratch of the loop's shared and per-vessel values (see :func:`_vessel_view`)."""
     lead = np.full(LEADER_SIZE + 1, np.nan)  # last slot: time of the cached values
     # lead, ref (per vessel), theta_hat, controller output, tau, tau_d(t) (per vessel), the
-    # time each vessel's cached terms are for, loads (per vessel) and the true measurement
+    # time each vessel's cached terms are for, loads (per vessel) and the true measurement;
+    # the network's: fused reference (per vessel), scratch, every vessel's measurement (the
+    # loop's own array) and the avoidance force (per vessel)
     return (lead, np.empty((n_v, 9)), np.empty(3), np.empty(6), np.empty(3), np.empty((n_v, 3)),
-            np.full(n_v, np.nan), np.zeros((n_v, 16)), np.empty(8))  # fmt: skip
+            np.full(n_v, np.nan), np.zeros((n_v, 16)), np.empty(8), np.zeros((n_v, 9)),
+            np.empty(9), meas_all, np.zeros((n_v, 3)))  # fmt: skip
 
 
 @kernel(_nrt=True)
 def _fleet_work(n_v, n_obs):
     """Scratch space of a fleet's loop."""
-    return (_scratch(n_v), np.empty((n_v, 8)), np.empty((n_v, 8)), np.empty((n_v, NX)),
+    meas = np.empty((n_v, 8))
+    return (_scratch(n_v, meas), meas, np.empty((n_v, 8)), np.empty((n_v, NX)),
             np.empty((n_v, NX)), np.empty((n_v, NX)), np.empty((n_v, NX)), np.empty((n_v, n_obs)),
             np.empty((n_v, n_obs)), np.empty((n_v, n_obs)), np.empty((n_v, n_obs)),
             np.empty((n_v, NX)), np.empty((n_v, n_obs)), np.empty((n_v, NCH)))  # fmt: skip
@@ -701,6 +806,11 @@ def _advance_run(n0, n1, rd, settings, xp, xo, held, hist, rec, acc, fail_row, w
         for v in range(n_v):
             vd, sv = _vessel_view(rd, scr, v)
             _step_begin(vd, held[v], hist[v], n, xp[v])
+        if NETWORK:  # messages are sent and delivered at the start of a step
+            for v in range(n_v):
+                vd, sv = _vessel_view(rd, scr, v)
+                _measure(vd, held[v], xp[v], t, meas[v])
+            network_step(rd[13], n, t, meas, scr[9], scr[6])
         if _samples_due(n, settings):
             for v in range(n_v):
                 vd, sv = _vessel_view(rd, scr, v)
@@ -717,6 +827,8 @@ def _advance_run(n0, n1, rd, settings, xp, xo, held, hist, rec, acc, fail_row, w
             vd, sv = _vessel_view(rd, scr, v)
             _rhs(vd, sv, held[v], v, t, xp[v], xo[v], meas[v], fleet, kp1[v], ko1[v])
             _record(vd, sv, held[v], xp[v], meas[v], kp1[v], outs[v])
+            if NETWORK:
+                _net_record(rd[13], sv, v, xp, outs[v])
         for v in range(n_v):
             code = _check(xp[v], xo[v], outs[v], settings)
             if code != STATUS_OK:
@@ -732,6 +844,11 @@ def _advance_run(n0, n1, rd, settings, xp, xo, held, hist, rec, acc, fail_row, w
         weight = dt if (0 < n < n_steps) else h2
         for v in range(n_v):
             _accumulate(outs[v], acc[v], rd[4][v], t, weight, settings)
+            if NETWORK:
+                dv = outs[v, NCB + 9]
+                do = outs[v, NCB + 10]
+                network_totals(rd[13], v, np.inf if dv != dv else dv, np.inf if do != do else do,
+                               weight)  # fmt: skip
         _min_distance(xp, acc)
         if rec_every > 0 and n % rec_every == 0:
             r_i = n // rec_every
@@ -841,9 +958,10 @@ def _advance_vessel(n0, n1, rd, v, settings, xp, xo, held, hist, rec, acc, xy, f
 @kernel(_nrt=True)
 def _vessel_work(n_v, n_obs):
     """Scratch space of one vessel's loop."""
-    return (_scratch(n_v), np.empty(8), np.empty((1, 8)), np.empty(NX), np.empty(NX),
-            np.empty(NX), np.empty(NX), np.empty(n_obs), np.empty(n_obs), np.empty(n_obs),
-            np.empty(n_obs), np.empty(NX), np.empty(n_obs), np.empty(NCH))  # fmt: skip
+    return (_scratch(n_v, np.empty((1, 8))), np.empty(8), np.empty((1, 8)), np.empty(NX),
+            np.empty(NX), np.empty(NX), np.empty(NX), np.empty(n_obs), np.empty(n_obs),
+            np.empty(n_obs), np.empty(n_obs), np.empty(NX), np.empty(n_obs),
+            np.empty(NCH))  # fmt: skip
 
 
 @kernel(_nrt=True)
@@ -883,7 +1001,7 @@ def _advance_coupled(n0, n1, rd, settings, xp, xo, held, hist, rec, acc, fail_ro
 
 
 # only the path the scheme takes is compiled
-_advance = _advance_coupled if COUPLED else _advance_uncoupled
+_advance = _advance_coupled if (COUPLED or NETWORK) else _advance_uncoupled
 
 
 @kernel(_START_SIGNATURE, _nrt=True)
@@ -914,13 +1032,13 @@ def start_batch(model_nom, x0, obs_p, xp, xo, acc, world, held, hist):
 @kernel(_ADVANCE_SIGNATURE, parallel=True, _nrt=True)
 def advance_batch(
     n0, n1, model_nom, model_plant, dist, eps, limits, paths, n_seg, speed, obs_p, ctrl_p,
-    settings, xp, xo, held, records, acc, status, fail, world, series, comps, hist,
+    settings, xp, xo, held, records, acc, status, fail, world, series, comps, hist, net,
 ):  # fmt: skip
     """Advance every run still healthy from step n0 to n1 (exclusive)."""
     for i in prange(xp.shape[0]):
         if status[i] != STATUS_OK:
             continue
         rd = (model_nom[i], model_plant[i], dist[i], eps[i], limits[i], paths[i], n_seg[i],
-              speed[i], obs_p[i], ctrl_p[i], world[i], series[i], comps[i])  # fmt: skip
+              speed[i], obs_p[i], ctrl_p[i], world[i], series[i], comps[i], net[i])  # fmt: skip
         status[i] = _advance(n0, n1, rd, settings, xp[i], xo[i], held[i], hist[i], records[i],
                              acc[i], fail[i])  # fmt: skip

@@ -46,13 +46,17 @@ from shoal.control.observers import (
     ObserverKernels,
 )
 from shoal.engine.codegen import is_ready, scheme_kernel
+from shoal.engine.network import network_totals_table, pack_network
 from shoal.engine.options import (
     _STEP_SECONDS,
     CHANNELS,
     HELD_SIZE,
     N_CHANNELS,
+    N_CHANNELS_NETWORK,
     N_CHANNELS_WORLD,
     N_METRICS,
+    NETWORK_CHANNELS,
+    NETWORK_METRIC_FIELDS,
     STATUS_NONFINITE,
     STATUS_OK,
     WORLD_CHANNELS,
@@ -94,6 +98,10 @@ class BatchResult:
             conditions. NaN after a divergence, and in the conditions' channels of runs
             without conditions. Runs with fewer vessels are padded with NaN.
         accumulators: shape (n_runs, n_vessels, len(METRIC_FIELDS)).
+        network: shape (n_runs, n_vessels, len(NETWORK_METRIC_FIELDS)): messages sent,
+            received and lost, least obstacle clearance, time below the safety radius,
+            collisions, oldest message; NaN for runs that are not cooperative
+            (:attr:`Run.cooperative`) and where there is no obstacle.
         status: 0 ok, 1 non-finite, 2 runaway, per run.
         failure: per run (time, vessel, eta, nu, status) at the failure (NaN if none).
         wall_time: seconds spent in the kernels.
@@ -107,6 +115,7 @@ class BatchResult:
     status: np.ndarray
     failure: np.ndarray
     wall_time: float
+    network: np.ndarray | None = None
 
     @property
     def diverged(self) -> np.ndarray:
@@ -136,9 +145,20 @@ class BatchResult:
     @property
     def channels(self) -> dict[str, tuple[int, str, str]]:
         """The recorded channels: name -> (offset, meaning, units)."""
-        if self.records.shape[-1] == N_CHANNELS_WORLD:
-            return {**CHANNELS, **WORLD_CHANNELS}
-        return dict(CHANNELS)
+        n = self.records.shape[-1]
+        out = dict(CHANNELS)
+        if n in (N_CHANNELS_WORLD, N_CHANNELS_WORLD + N_CHANNELS_NETWORK):
+            out.update(WORLD_CHANNELS)
+        if n in (N_CHANNELS + N_CHANNELS_NETWORK, N_CHANNELS_WORLD + N_CHANNELS_NETWORK):
+            base = n - N_CHANNELS_NETWORK
+            out.update({k: (base + o, m, u) for k, (o, m, u) in NETWORK_CHANNELS.items()})
+        return out
+
+    def network_total(self, name: str) -> np.ndarray:
+        """One of NETWORK_METRIC_FIELDS per run and vessel, shape (n_runs, n_vessels)."""
+        if name not in NETWORK_METRIC_FIELDS:
+            raise KeyError(f"no network total {name!r}; expected one of {NETWORK_METRIC_FIELDS}")
+        return self.network[..., NETWORK_METRIC_FIELDS.index(name)]
 
     def channel(self, name: str) -> np.ndarray:
         """Records of one channel, shape (n_runs, n_records, n_vessels, 3)."""
@@ -147,6 +167,12 @@ class BatchResult:
             raise KeyError(
                 f"no channel {name!r}; recorded: {', '.join(channels)}"
                 + ("" if name not in WORLD_CHANNELS else " (it needs a run with conditions)")
+                + (
+                    ""
+                    if name not in NETWORK_CHANNELS
+                    else " (it needs a cooperative run: a formation law over a network, or "
+                    "collision avoidance)"
+                )
             )
         off = channels[name][0]
         return self.records[..., off : off + 3]
@@ -167,12 +193,18 @@ def kernels_to_compile(runs: Sequence[Run], options: SimulationOptions) -> int:
     for r in runs:
         fns, discrete, coupled = _scheme_fns(r.observer, r.controller)
         world = r.conditions is not None
-        if not is_ready(fns, discrete, coupled, options.control_every > 0, world):
-            todo.add((tuple(id(f) for f in fns), world))
+        if not is_ready(fns, discrete, coupled, options.control_every > 0, world, r.cooperative):
+            todo.add((tuple(id(f) for f in fns), world, r.cooperative))
     return len(todo)
 
 
-def _scheme(observer: Observer, controller: Controller, sampled: bool = False, world: bool = False):
+def _scheme(
+    observer: Observer,
+    controller: Controller,
+    sampled: bool = False,
+    world: bool = False,
+    network: bool = False,
+):
     """The compiled kernel module of a scheme, after checking its parts."""
     for part, n in ((observer, observer.n_parameters), (controller, controller.n_parameters)):
         got = len(part.parameters())
@@ -192,7 +224,9 @@ def _scheme(observer: Observer, controller: Controller, sampled: bool = False, w
                 "a numba.njit function"
             )
         fn.compile(sig.args)
-    module = scheme_kernel(fns, discrete=discrete, coupled=coupled, sampled=sampled, world=world)
+    module = scheme_kernel(
+        fns, discrete=discrete, coupled=coupled, sampled=sampled, world=world, network=network
+    )
     return module, discrete
 
 
@@ -201,7 +235,8 @@ def _scheme_key(run: Run) -> tuple:
     return (tuple(id(f) for f in ok), id(run.controller.kernel()),
             bool(getattr(run.controller, "coupled", False)), run.observer.n_states,
             run.n_vessels, len(run.observer.parameters()),
-            len(run.controller.parameters()), run.conditions is not None)  # fmt: skip
+            len(run.controller.parameters()), run.conditions is not None,
+            run.cooperative)  # fmt: skip
 
 
 _CHUNK_SECONDS = 0.1
@@ -241,11 +276,13 @@ def simulate(
     n_rec = options.n_records
     v_max = max(r.n_vessels for r in runs)
     any_world = any(r.conditions is not None for r in runs)
-    n_ch = N_CHANNELS_WORLD if any_world else N_CHANNELS
+    any_net = any(r.cooperative for r in runs)
+    n_ch = (N_CHANNELS_WORLD if any_world else N_CHANNELS) + (N_CHANNELS_NETWORK if any_net else 0)
     records = np.full((len(runs), n_rec, v_max, n_ch), np.nan)
     acc = np.full((len(runs), v_max, N_METRICS), np.nan)
     status = np.zeros(len(runs), dtype=np.int64)
     failure = np.full((len(runs), 9), np.nan)
+    net_totals = np.full((len(runs), v_max, len(NETWORK_METRIC_FIELDS)), np.nan)
     settings = options.settings_vector()
     n_eval = options.n_steps + 1
 
@@ -265,8 +302,9 @@ def simulate(
             n_v = first.n_vessels
             n_thr = max(1, min(threads, len(grp)))
             world = first.conditions is not None
+            coop = first.cooperative
             module, discrete = _scheme(
-                first.observer, first.controller, options.control_every > 0, world
+                first.observer, first.controller, options.control_every > 0, world, coop
             )
             if discrete and not options.control_every:
                 raise ValueError(
@@ -275,7 +313,7 @@ def simulate(
                 )
             packed = _pack(grp)
             model_nom, x0, obs_p = packed[0], packed[3], packed[9]
-            g_ch = N_CHANNELS_WORLD if world else N_CHANNELS
+            g_ch = (N_CHANNELS_WORLD if world else N_CHANNELS) + (N_CHANNELS_NETWORK if coop else 0)
             whole = len(idx) == len(runs) and n_v == v_max and g_ch == n_ch
             g_rec = records if whole else np.empty((len(grp), n_rec, n_v, g_ch))
             g_acc = acc if whole else np.empty((len(grp), n_v, N_METRICS))
@@ -295,6 +333,7 @@ def simulate(
                 xp = np.empty((len(grp), n_v, 6))
                 held = np.zeros((len(grp), n_v, HELD_SIZE))
                 hist = np.zeros((len(grp), n_v, 1, 6))
+            net = pack_network(grp, options) if coop else np.zeros((len(grp), n_v, 1))
             step = _chunk_steps(len(grp), n_v, n_thr)
             # no more threads than runs: an idle pool costs a single run ~50% here
             numba.set_num_threads(n_thr)
@@ -308,7 +347,7 @@ def simulate(
                         n0, n1 = n1, min(n1 + step, n_eval)
                         module.advance_batch(
                             n0, n1, model_nom, *packed[1:3], *packed[4:], g_settings, xp, xo,
-                            held, g_rec, g_acc, g_status, g_fail, wv, series, comps, hist,
+                            held, g_rec, g_acc, g_status, g_fail, wv, series, comps, hist, net,
                         )  # fmt: skip
                         done += len(grp) * (n1 - n0)
                         if n1 < n_eval and not (g_status[: len(grp)] == STATUS_OK).any():
@@ -326,6 +365,10 @@ def simulate(
                     "error model turns a division by zero into inf/nan (reported as divergence)"
                 ) from exc
             wall += _time.perf_counter() - t0
+            if coop:
+                totals = network_totals_table(net)
+                for k, i in enumerate(idx):
+                    net_totals[i, :n_v] = totals[k]
             if not whole:
                 for k, i in enumerate(idx):
                     records[i, :, :n_v, :g_ch] = g_rec[k]
@@ -335,8 +378,9 @@ def simulate(
     finally:
         numba.set_num_threads(old_threads)
     acc[status != STATUS_OK] = np.nan
+    net_totals[status != STATUS_OK] = np.nan
     time = np.arange(n_rec) * options.record_every * options.dt
-    return BatchResult(runs, options, time, records, acc, status, failure, wall)
+    return BatchResult(runs, options, time, records, acc, status, failure, wall, net_totals)
 
 
 def _pack(grp: list[Run]):
@@ -361,7 +405,7 @@ def _pack(grp: list[Run]):
             dist[k, v] = r.disturbance[v].vector()
         x0[k, :, :3] = r.eta0
         x0[k, :, 3:] = r.nu0
-        eps[k] = r.offsets
+        eps[k] = r.reference_links().slots if r.cooperative else r.offsets
         limits[k, :, :3] = r.tau_min
         limits[k, :, 3:] = r.tau_max
         table = r.path.table()
