@@ -53,6 +53,7 @@ from shoal.engine.network import (
     fused_reference,
     network_step,
     network_totals,
+    receiver_view,
 )
 from shoal.engine.options import (
     _S_CTRL,
@@ -278,10 +279,22 @@ def _net_avoid(vd, sv, v, meas, cout):
     cout[1] += f1
 
 
+@kernel(inline="always")
+def _fleet_as_sensed(vd, sv, v, fleet):
+    """``fleet`` as :func:`_communicate` filled it."""
+
+
+@kernel(inline="always")
+def _fleet_as_received(vd, sv, v, fleet):
+    """Under a network a coupled controller sees what its vessel received."""
+    receiver_view(vd[13], v, sv[11], fleet)
+
+
 if NETWORK:
     _fuse, _tracked, _avoid = _net_fuse, _net_tracked, _net_avoid
 else:
     _fuse, _tracked, _avoid = _no_fuse, _ideal_tracked, _no_avoid
+_view_fleet = _fleet_as_received if (NETWORK and COUPLED) else _fleet_as_sensed
 
 
 @kernel(inline="always")
@@ -488,6 +501,7 @@ def _world_rhs(vd, sv, held, v, t, xp, xo, meas, fleet, dxp, dxo):
     th, cout, tau_s = sv[2], sv[3], sv[4]
     _time_terms(vd, sv, t)
     obs_estimate(obs_p, m, xo, meas, th)
+    _view_fleet(vd, sv, v, fleet)
     control(vd[9], m, t, meas, _tracked(sv), th, fleet, v, cout)
     _avoid(vd, sv, v, meas, cout)
     actuator_command(vd[10], cout, vd[4], tau_s)
@@ -561,6 +575,7 @@ def _vessel_rhs(vd, sv, held, v, t, xp, xo, meas, fleet, dxp, dxo):
     th, cout, tau = sv[2], sv[3], sv[4]
     _time_terms(vd, sv, t)
     obs_estimate(obs_p, m, xo, meas, th)
+    _view_fleet(vd, sv, v, fleet)
     control(vd[9], m, t, meas, _tracked(sv), th, fleet, v, cout)
     _avoid(vd, sv, v, meas, cout)
     _actuate(cout, vd[4], tau)
@@ -589,6 +604,7 @@ def _sample(vd, sv, held, v, t, period, xo, meas, fleet):
     th, cout, tau = sv[2], sv[3], sv[4]
     _time_terms(vd, sv, t)
     obs_estimate(obs_p, m, xo, meas, th)
+    _view_fleet(vd, sv, v, fleet)
     control(vd[9], m, t, meas, _tracked(sv), th, fleet, v, cout)
     _avoid(vd, sv, v, meas, cout)
     _command(vd, cout, tau)

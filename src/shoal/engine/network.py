@@ -397,3 +397,27 @@ def network_totals_table(net: np.ndarray) -> np.ndarray:
         [net[..., N_SENT], net[..., N_RECV], net[..., N_LOST], minobs,
          net[..., N_BELOW], net[..., N_NCOLL], net[..., N_MAXAGE]], axis=-1,
     )  # fmt: skip
+
+
+@kernel
+def receiver_view(row, v, meas_all, fleet):
+    """What vessel v's coupled controller sees of the fleet under a network: its own
+    measurement, the last message held from each vessel it hears (pose, velocity, cos psi,
+    sin psi: the rows of ``meas``), NaN for the vessels it does not hear (yet)."""
+    for w in range(fleet.shape[0]):
+        for q in range(8):
+            fleet[w, q] = np.nan
+    for q in range(8):
+        fleet[v, q] = meas_all[v, q]
+    ring = int(row[N_RING])
+    off_link = int(row[N_OFFLINK])
+    lsize = L_ARR + ring
+    for li in range(int(row[N_NIN])):
+        blk = row[off_link + li * lsize : off_link + (li + 1) * lsize]
+        if blk[L_HELD] < 0.0:
+            continue
+        j = int(blk[L_SEND])
+        for q in range(6):
+            fleet[j, q] = blk[L_HELD + 1 + q]
+        fleet[j, 6] = blk[L_HELD + 10]
+        fleet[j, 7] = blk[L_HELD + 11]
