@@ -32,6 +32,18 @@ One step advances the whole fleet: every stage first measures every vessel, hand
 fleet's measurements (as communicated) to each vessel's controller (``fleet``, shape
 (n_vessels, 8), and the vessel's index), then evaluates each vessel's derivative. The
 leader's state is shared by all vessels at a stage time.
+
+Fleets that communicate
+-----------------------
+A cooperative run (``NETWORK``: a formation law other than the virtual leader, a network or
+collision avoidance; :mod:`shoal.engine.network`) takes the fleet path. At the start of
+each step every vessel is measured, those due send a message, each link draws its fate and
+every message due is delivered (:func:`shoal.engine.network.network_step`); within the step
+the messages held do not change. Each vessel's controller tracks the reference fused from
+its leader slot and the messages it holds (``eta_r``), and the repulsion of the other
+vessels and the obstacles is added to its command; ``eta_d`` and ``eta_e`` (and so the
+metrics) stay the ideal slots. A coupled controller sees in ``fleet`` what its vessel
+received.
 """
 
 from __future__ import annotations

@@ -1,4 +1,7 @@
-"""Virtual-leader formation: desired pose of each follower (Fu et al. 2021, Eq. 4, 13-14).
+"""Formation: the desired pose of each follower behind the virtual leader (Fu et al. 2021,
+Eq. 4, 13-14), and the formation laws that say where each vessel's reference comes from
+(:class:`VirtualLeader`, :class:`LeaderFollower`, :class:`Consensus`, resolved to one
+mechanism, :class:`ReferenceLinks`).
 
 Each follower i keeps an offset eps_i = [x_eps, y_eps, psi_eps] (m, m, rad) in
 the leader's frame::
