@@ -58,6 +58,7 @@ from shoal.engine.jit import kernel
 from shoal.engine.network import (
     N_AGE,
     N_LOST,
+    N_NREF,
     N_RECV,
     N_SENT,
     avoidance_force,
@@ -242,21 +243,21 @@ def _time_terms(vd, sv, t):
         lead[LEADER_SIZE] = t
     if t_of[0] != t:
         desired_state(lead, vd[3], ref)
-        _fuse(vd, sv)
+        _fuse(vd, sv, t)
         time_disturbance(vd[2], t, tdist)
         t_of[0] = t
 
 
 @kernel(inline="always")
-def _no_fuse(vd, sv):
+def _no_fuse(vd, sv, t):
     """The virtual leader: the reference is the ideal slot itself."""
 
 
 @kernel(inline="always")
-def _net_fuse(vd, sv):
+def _net_fuse(vd, sv, t):
     """A formation law over the network: the reference fused from the leader's slot and
     the messages held (shoal.engine.network.fused_reference) into sv[9]."""
-    fused_reference(vd[13], sv[1], sv[10], sv[9])
+    fused_reference(vd[13], t, sv[1], sv[10], sv[9])
 
 
 @kernel(inline="always")
@@ -331,12 +332,13 @@ def _world_view(rd, scr, v):
 @kernel(inline="always")
 def _net_view(rd, scr, v):
     """:func:`_world_view` and the network: vd[13] the vessel's network row; sv[9] its
-    fused reference, sv[10] scratch, sv[11] every vessel's measurement, sv[12] its
+    fused reference (kept in that row, so that it survives between calls), sv[10]
+    scratch, sv[11] every vessel's measurement, sv[12] its
     avoidance force."""
     vd = (rd[0][v], rd[1][v], rd[2][v], rd[3][v], rd[4][v], rd[5], rd[6], rd[7], rd[8], rd[9],
           rd[10][v], rd[11], rd[12][v], rd[13][v])  # fmt: skip
     sv = (scr[0], scr[1][v], scr[2], scr[3], scr[4], scr[5][v], scr[6][v : v + 1], scr[7][v],
-          scr[8], scr[9][v], scr[10], scr[11], scr[12][v])  # fmt: skip
+          scr[8], rd[13][v][N_NREF : N_NREF + 9], scr[10], scr[11], scr[12][v])  # fmt: skip
     return vd, sv
 
 
@@ -800,7 +802,7 @@ def _scratch(n_v, meas_all):
     # loop's own array) and the avoidance force (per vessel)
     return (lead, np.empty((n_v, 9)), np.empty(3), np.empty(6), np.empty(3), np.empty((n_v, 3)),
             np.full(n_v, np.nan), np.zeros((n_v, 16)), np.empty(8), np.zeros((n_v, 9)),
-            np.empty(9), meas_all, np.zeros((n_v, 3)))  # fmt: skip
+            np.empty(20), meas_all, np.zeros((n_v, 3)))  # fmt: skip
 
 
 @kernel(_nrt=True)
@@ -838,7 +840,11 @@ def _advance_run(n0, n1, rd, settings, xp, xo, held, hist, rec, acc, fail_row, w
             for v in range(n_v):
                 vd, sv = _vessel_view(rd, scr, v)
                 _measure(vd, held[v], xp[v], t, meas[v])
-            network_step(rd[13], n, t, meas, scr[9], scr[6])
+            if n == 0:  # the references before any message: the slot, or the home pose
+                for v in range(n_v):
+                    vd, sv = _vessel_view(rd, scr, v)
+                    _time_terms(vd, sv, t)
+            network_step(rd[13], n, t, meas, scr[6])
         if _samples_due(n, settings):
             for v in range(n_v):
                 vd, sv = _vessel_view(rd, scr, v)

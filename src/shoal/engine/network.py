@@ -45,7 +45,10 @@ N_HOME = 28  # 3: the pose held by a vessel that hears no one
 N_AVOID, N_SAFE, N_DET, N_GAIN, N_NOBS, N_COLL, N_VES = 31, 32, 33, 34, 35, 36, 37
 N_INCOLL, N_MINOBS, N_BELOW, N_NCOLL, N_MAXAGE, N_AGE = 38, 39, 40, 41, 42, 43
 N_OFFRING, N_OFFLINK = 44, 45
-N_OBS = 46  # obstacles start here
+N_SHARE = 46  # 0: a message carries the sender's measured state; 1: its reference
+N_NREF = 47  # 9: the vessel's last fused reference (eta_r and its two derivatives)
+N_PREDICT = 56  # 1: a message held is extrapolated by its age before it is used
+N_OBS = 57  # obstacles start here
 L_SEND, L_A, L_DELTA, L_GE, L_HELD = 0, 1, 2, 5, 6
 L_ARR = L_HELD + NM
 _HEADER = N_OBS
@@ -108,7 +111,9 @@ def pack_network(grp, options) -> np.ndarray:
             row[N_OFFLINK] = off_link
             row[N_HOME : N_HOME + 3] = r.eta0[i]
             row[N_MINOBS] = np.inf
+            row[N_SHARE] = 1.0 if getattr(r.formation, "share", "state") == "reference" else 0.0
             if net is not None:
+                row[N_PREDICT] = 1.0 if net.predict else 0.0
                 row[N_DELAY] = net.delay
                 row[N_JITTER] = net.jitter
                 if isinstance(net.loss, BernoulliLoss):
@@ -195,9 +200,9 @@ def _is_lost(row, blk, sender, k):
 
 
 @kernel
-def network_step(net, n, t, meas_all, nref, t_of):
+def network_step(net, n, t, meas_all, t_of):
     """At the start of step n (time t), with every vessel's measurement ``meas_all``
-    (n_v, 8) and last fused reference ``nref`` (n_v, 9): each vessel due to send does, each
+    (n_v, 8) and its last fused reference (in its row): each vessel due to send does, each
     link draws the message's fate, and every message due by t is delivered; the vessels'
     cached reference terms (``t_of``) are invalidated."""
     n_v = meas_all.shape[0]
@@ -215,12 +220,17 @@ def network_step(net, n, t, meas_all, nref, t_of):
         m = meas_all[j]
         msg[0] = t
         for q in range(6):
-            msg[1 + q] = m[q]
             row[N_LAST + q] = m[q]
-        for q in range(3):
-            msg[7 + q] = nref[j, 6 + q]
-        msg[10] = m[6]
-        msg[11] = m[7]
+        nref = row[N_NREF : N_NREF + 9]
+        for q in range(9):  # the sender's reference and its derivatives ...
+            msg[1 + q] = nref[q]
+        if row[N_SHARE] < 0.5:  # ... with its measured position and velocity
+            msg[1] = m[0]
+            msg[2] = m[1]
+            msg[4] = m[3]
+            msg[5] = m[4]
+        msg[10] = math.cos(nref[2])
+        msg[11] = math.sin(nref[2])
         row[N_K] = k + 1
         row[N_SENT] += 1.0
         for i in range(n_v):
@@ -275,12 +285,26 @@ def _add(acc, src, w, base, first):
             acc[q] += w * src[q]
 
 
+@kernel(inline="always")
+def _predicted(msg, age, out):
+    """A message (leader_state layout) moved on by ``age`` seconds at constant
+    acceleration."""
+    h = 0.5 * age * age
+    for q in range(3):
+        out[q] = msg[q] + age * msg[3 + q] + h * msg[6 + q]
+        out[3 + q] = msg[3 + q] + age * msg[6 + q]
+        out[6 + q] = msg[6 + q]
+    out[9] = math.cos(out[2])
+    out[10] = math.sin(out[2])
+
+
 @kernel
-def fused_reference(row, ideal, tmp, out):
-    """The reference of vessel ``row`` (9 values: eta_r and its two derivatives): the
-    weighted mean of its ideal slot (pin weight b_i) and of the references implied by the
-    messages it holds (:mod:`shoal.guidance.formation`); its home pose, at rest, if it has
-    neither."""
+def fused_reference(row, t, ideal, tmp, out):
+    """The reference of vessel ``row`` at time t (9 values: eta_r and its two
+    derivatives): the weighted mean of its ideal slot (pin weight b_i) and of the
+    references implied by the messages it holds (:mod:`shoal.guidance.formation`), each
+    extrapolated by its age if the network predicts; its home pose, at rest, if it has
+    neither. ``tmp``: scratch of 20 values."""
     for q in range(9):
         out[q] = 0.0
     w_sum = 0.0
@@ -297,7 +321,11 @@ def fused_reference(row, ideal, tmp, out):
         blk = row[off_link + li * lsize : off_link + (li + 1) * lsize]
         if blk[L_HELD] < 0.0:
             continue  # nothing heard from this sender yet
-        desired_state(blk[L_HELD + 1 : L_HELD + NM], blk[L_DELTA : L_DELTA + 3], tmp)
+        msg = blk[L_HELD + 1 : L_HELD + NM]
+        if row[N_PREDICT] > 0.5:
+            _predicted(msg, t - blk[L_HELD], tmp[9:20])
+            msg = tmp[9:20]
+        desired_state(msg, blk[L_DELTA : L_DELTA + 3], tmp)
         a = blk[L_A]
         first = w_sum == 0.0
         if first:

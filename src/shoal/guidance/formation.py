@@ -237,14 +237,37 @@ class LeaderFollower:
         return ReferenceLinks(pin, senders, slots)
 
 
+SHARES = ("state", "reference")
+"""What a consensus message carries (:class:`Consensus`)."""
+
+
 @dataclass(frozen=True)
 class Consensus:
     """Consensus over a directed communication graph rooted at the leader: vessel i fuses
     the references implied by the leader (if pinned) and by each neighbour it hears, with
     the offsets delta_ij taken from the absolute geometry (the slots eps): at consensus
-    every vessel is in its slot. See :class:`shoal.guidance.graph.Graph`."""
+    every vessel is in its slot. See :class:`shoal.guidance.graph.Graph`.
+
+    Attributes:
+        graph: the communication graph.
+        share: what a message carries: ``"state"`` (the default), the sender's measured
+            pose and velocity (with its reference acceleration as feed-forward), so that the
+            vessels keep their places relative to where their neighbours are (formation
+            keeping; the tracking dynamics are inside the consensus loop, which can make
+            it string-unstable); or ``"reference"``, the sender's own fused reference and
+            its derivatives, so that the fleet estimates the leader's trajectory over the
+            network (a distributed observer of the leader; delays and losses only make the
+            estimate late, the vessels do not react to each other's errors).
+    """
 
     graph: object  # shoal.guidance.graph.Graph
+    share: str = "state"
+
+    def __post_init__(self) -> None:
+        if self.share not in SHARES:
+            raise ValueError(
+                f"Consensus.share must be one of {', '.join(SHARES)}, got {self.share!r}"
+            )
 
     @property
     def communicates(self) -> bool:

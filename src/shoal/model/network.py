@@ -3,8 +3,10 @@
 Each vessel broadcasts a message to the vessels that hear it (the formation law's graph,
 :class:`shoal.guidance.formation.ReferenceLinks`) at every message tick, t_k = k T_m with
 T_m = 1 / ``rate`` (a whole number of plant steps dt; every step when ``rate`` is None).
-A message carries the sender's measured pose and velocity and its reference acceleration
-(the feed-forward its neighbours use), stamped with the send time. On every link
+A message carries the sender's measured position and velocity (x, y, x_dot, y_dot) and,
+from its own reference, the heading, yaw rate and accelerations (the formation's orientation
+and the feed-forward its neighbours use), stamped with the send time; with
+``Consensus(share="reference")`` the sender's whole reference instead. On every link
 (j -> i) each message independently
 
 - is lost, with the link's loss model (:class:`BernoulliLoss`: probability p;
@@ -133,6 +135,10 @@ class Network:
         loss: :class:`BernoulliLoss`, :class:`GilbertElliottLoss`, or None (no loss).
         trigger: :class:`EventTrigger`, or None (send at every tick).
         seed: seeds the losses and the jitter (>= 0).
+        predict: a receiver extrapolates each message it holds by its age, at constant
+            acceleration (p + v a + acc a^2 / 2 for age a), before using it; False (the
+            default): it uses the message as it is (zero-order hold), the textbook
+            consensus with delay.
     """
 
     rate: float | None = None
@@ -141,8 +147,11 @@ class Network:
     loss: BernoulliLoss | GilbertElliottLoss | None = None
     trigger: EventTrigger | None = None
     seed: int = 0
+    predict: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.predict, bool):
+            raise ValueError(f"Network.predict must be true or false, got {self.predict!r}")
         if self.rate is not None:
             _number("Network", "rate", self.rate, 0.0)
             if not self.rate > 0:
@@ -166,7 +175,8 @@ class Network:
     def ideal(self) -> bool:
         """Every message at every step, at once, intact."""
         return (self.rate is None and self.delay == 0 and self.jitter == 0
-                and self.loss is None and self.trigger is None)  # fmt: skip
+                and self.loss is None and self.trigger is None
+                and not self.predict)  # fmt: skip
 
     def summary(self) -> str:
         parts = [f"{self.rate:g} Hz" if self.rate else "every step"]
@@ -183,4 +193,6 @@ class Network:
             th = [f"{n} {getattr(t, n):g}" for n in ("position", "heading", "velocity")
                   if getattr(t, n) is not None]  # fmt: skip
             parts.append("event-triggered (" + ", ".join(th) + ")")
+        if self.predict:
+            parts.append("messages extrapolated by their age")
         return ", ".join(parts)
