@@ -96,6 +96,14 @@ class Avoidance:
                     f"got {c!r}"
                 )
 
+    def summary(self) -> str:
+        """The avoidance in words (for the command line): "safety 1 m, detection 3 m,
+        gain 5 N m, 2 obstacles"."""
+        k = len(self.obstacles)
+        text = (f"safety {self.safety_radius:g} m, detection {self.detection_radius:g} m, "
+                f"gain {self.gain:g} N m, {k or 'no'} obstacle{'s' * (k != 1)}")  # fmt: skip
+        return text + ("" if self.vessels else ", vessels do not repel each other")
+
     @property
     def collision(self) -> float:
         """The collision distance (m)."""

@@ -144,6 +144,10 @@ class VirtualLeader:
     def communicates(self) -> bool:
         return False
 
+    def summary(self, numbering: int = 0) -> str:
+        """The law in words (for the command line)."""
+        return "virtual leader: every vessel in its slot behind it, no messages"
+
 
 @dataclass(frozen=True)
 class Follower:
@@ -205,6 +209,16 @@ class LeaderFollower:
     def communicates(self) -> bool:
         return bool(self.followers)
 
+    def summary(self, numbering: int = 0) -> str:
+        """The law in words, vessels numbered from ``numbering`` (1 in the scenario file's
+        words): "leader-follower, 2 follows 1 at 4 m, -135 deg"."""
+        parts = [
+            f"{f.vessel + numbering} follows {f.leader + numbering} at {f.distance:.4g} m, "
+            f"{math.degrees(f.bearing):.4g} deg"
+            for f in self.followers
+        ]
+        return "leader-follower, " + ("; ".join(parts) if parts else "no followers")
+
     def links(self, offsets) -> ReferenceLinks:
         eps = np.asarray(offsets, dtype=float)
         n = len(eps)
@@ -246,6 +260,31 @@ class Consensus:
     @property
     def communicates(self) -> bool:
         return bool(self.graph.adjacency().any())
+
+    def summary(self, numbering: int = 0) -> str:
+        """The law in words, vessels numbered from ``numbering`` (1 in the scenario file's
+        words): "consensus on a ring of 6, vessel 1 pinned, lambda2 0.109" (a named
+        topology is recognised from its edges; lambda2: :meth:`Graph.lambda2`)."""
+        from shoal.guidance.graph import TOPOLOGIES, Graph
+
+        g = self.graph
+        pins = [i for i in range(g.n) if g.pin(i) > 0]
+        edges = set(g.edges)
+        name = next((t for t in TOPOLOGIES if set(Graph.named(t, g.n, pins).edges) == edges),
+                    None)  # fmt: skip
+        if name is not None:
+            text = f"consensus on a {name}{' graph' * (name == 'complete')} of {g.n}"
+        else:
+            links = sum(1 for j, _, _ in g.edges if j >= 0)
+            weighted = any(w != 1.0 for _, _, w in g.edges)
+            text = (f"consensus over {links} link{'s' * (links != 1)}"
+                    f"{' (weighted)' if weighted else ''} among {g.n} vessels")  # fmt: skip
+        if len(pins) == g.n and g.n > 1:
+            text += ", every vessel pinned"
+        else:
+            names = ", ".join(str(i + numbering) for i in pins)
+            text += f", vessel{'s' * (len(pins) != 1)} {names} pinned"
+        return text + f", lambda2 {g.lambda2():.3g}"
 
     def links(self, offsets) -> ReferenceLinks:
         eps = np.asarray(offsets, dtype=float)

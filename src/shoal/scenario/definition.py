@@ -22,9 +22,12 @@ from shoal.control.observers import ESO, HGO, NoObserver, Observer
 from shoal.control.saturation import SaturationKind
 from shoal.engine.options import Run, SimulationOptions
 from shoal.engine.simulation import BatchResult, simulate
+from shoal.guidance.avoidance import Avoidance
+from shoal.guidance.formation import Consensus, FormationLaw, LeaderFollower, VirtualLeader
 from shoal.guidance.path import Line, Path, paper_u_path
 from shoal.model.conditions import Conditions
 from shoal.model.disturbances import PAPER_DISTURBANCE, DisturbanceModel
+from shoal.model.network import BernoulliLoss, Network
 from shoal.model.vessel import CYBERSHIP2_FU2021, CbarReading, VesselParameters
 
 __all__ = [
@@ -37,6 +40,7 @@ __all__ = [
     "paper_schemes",
     "run_scenario",
     "describe_scenario",
+    "describe_cooperation",
     "PAPER_TAU_MAX",
 ]
 
@@ -131,6 +135,13 @@ class Scenario:
         conditions: the sea, sensors, actuators and hulls of every run
             (:class:`shoal.model.conditions.Conditions`), or None: the paper's idealised
             world (exact measurements, the clip only, the disturbance model alone).
+        formation: where each vessel's reference comes from (a
+            :data:`shoal.guidance.formation.FormationLaw`), or None: the paper's virtual
+            leader.
+        network: the links between the vessels (:class:`shoal.model.network.Network`), or
+            None: every message at once (needs a law that sends messages).
+        avoidance: collision avoidance (:class:`shoal.guidance.avoidance.Avoidance`), or
+            None.
     """
 
     name: str
@@ -143,6 +154,9 @@ class Scenario:
     choices: dict = field(default_factory=dict)
     reference: Any = None
     conditions: Conditions | None = None
+    formation: FormationLaw | None = None
+    network: Network | None = None
+    avoidance: Avoidance | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "vessels", tuple(self.vessels))
@@ -172,6 +186,9 @@ class Scenario:
             cbar=self.cbar,
             label=scheme.name,
             conditions=self.conditions,
+            formation=self.formation,
+            network=self.network,
+            avoidance=self.avoidance,
         )
 
     def runs(self) -> list[Run]:
@@ -333,7 +350,54 @@ def describe_scenario(scenario: Scenario) -> dict:
     # only where there are conditions: the paper's description (and its hash) stays as it was
     if scenario.conditions is not None:
         out["conditions"] = describe_conditions(scenario.conditions)
+    # likewise only for a fleet that communicates or avoids
+    if any(x is not None for x in (scenario.formation, scenario.network, scenario.avoidance)):
+        out["cooperation"] = describe_cooperation(scenario)
     return out
+
+
+_LAW_NAMES = {VirtualLeader: "virtual-leader", LeaderFollower: "leader-follower",
+              Consensus: "consensus"}  # fmt: skip
+
+
+def describe_cooperation(scenario: Scenario) -> dict:
+    """The formation law, the network and the avoidance, every field as JSON data (None
+    where the scenario has none). Vessels are numbered from 0 here, as in the Python API
+    (the scenario file counts from 1); the graph's sender -1 is the virtual leader."""
+    law, net = scenario.formation, scenario.network
+    formation = None
+    if law is not None:
+        formation = {"law": _LAW_NAMES[type(law)], **_plain(law)}
+        if isinstance(law, Consensus):
+            formation["lambda2"] = law.graph.lambda2()
+    network = None
+    if net is not None:
+        network = _plain(net)
+        if net.loss is not None:
+            model = "bernoulli" if isinstance(net.loss, BernoulliLoss) else "gilbert-elliott"
+            network["loss"] = {"model": model, **network["loss"], "mean_loss": net.loss.mean_loss}
+    avoidance = None
+    if scenario.avoidance is not None:
+        avoidance = {**_plain(scenario.avoidance), "collision": scenario.avoidance.collision}
+    return {
+        "vessel_numbering": "from 0 (the scenario file counts from 1)",
+        "formation": formation,
+        "network": network,
+        "avoidance": avoidance,
+    }
+
+
+def _plain(x):
+    """Dataclasses as dicts, tuples as lists, no limit (inf) as None (strict JSON)."""
+    from dataclasses import fields, is_dataclass
+
+    if is_dataclass(x) and not isinstance(x, type):
+        return {f.name: _plain(getattr(x, f.name)) for f in fields(x)}
+    if isinstance(x, list | tuple):
+        return [_plain(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
 
 
 def describe_conditions(conditions: Conditions) -> dict:
@@ -343,18 +407,7 @@ def describe_conditions(conditions: Conditions) -> dict:
     an actuator without a rate limit) is written as None (null), as strict JSON has no
     Infinity.
     """
-    from dataclasses import fields, is_dataclass
-
-    def plain(x):
-        if is_dataclass(x) and not isinstance(x, type):
-            return {f.name: plain(getattr(x, f.name)) for f in fields(x)}
-        if isinstance(x, list | tuple):
-            return [plain(v) for v in x]
-        if isinstance(x, float) and not math.isfinite(x):
-            return None
-        return x
-
-    return plain(conditions)
+    return _plain(conditions)
 
 
 def run_scenario(scenario: Scenario) -> BatchResult:

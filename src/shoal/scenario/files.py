@@ -122,6 +122,12 @@ from shoal.model.vessel import (
 )
 from shoal.scenario.bundled import find_scenario
 from shoal.scenario.conditions import resolve_conditions
+from shoal.scenario.cooperation import (
+    check_follower_offset,
+    check_runs,
+    follower_offsets,
+    resolve_cooperation,
+)
 from shoal.scenario.definition import BaselineReading, Scenario, Scheme, Vessel
 from shoal.scenario.schema import (
     _BOM,
@@ -457,6 +463,7 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
             f"expected one offset per vessel ({n}), got {len(offsets_list)}",
         )
     vessels, offsets, offset_fields = [], [], []
+    followed = set(follower_offsets(spec, [None] * n))
     nominal_cache: dict[str, VesselParameters | None] = {}
 
     def params(ref, field):
@@ -506,7 +513,9 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
             offset = offsets_list[i]
             offset_fields.append(f"formation.offsets.{i + 1}")
         else:
-            if offsets_list is None:
+            offset_fields.append(f"{at}.offset")
+            # a follower's offset is its slot behind its leader (follower_offsets, below)
+            if offsets_list is None and i not in followed:
                 problems.add(
                     f"{at}.offset",
                     "required field is missing (the formation offset [x, y, psi] in the leader "
@@ -544,7 +553,15 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
                 ),
             )
         )
-    known = [(o, f) for o, f in zip(offsets, offset_fields, strict=False) if o is not None]
+    for i, (at, slot) in follower_offsets(spec, offsets).items():
+        if slot is None:
+            continue  # its leaders are not resolved: their problems are reported
+        if offsets[i] is not None:
+            check_follower_offset(offsets[i], slot, offset_fields[i], at, problems)
+        else:
+            offset_fields[i] = at
+        offsets[i] = vessels[i]["offset"] = slot
+    known = [(o, f) for o, f in zip(offsets, offset_fields, strict=True) if o is not None]
     if len(known) == n:
         _check_spacing(
             [o for o, _ in known],
@@ -565,12 +582,15 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
     nominal = next((v["nominal"] for v in vessels if v["nominal"] is not None), None)
     built = _scheme_parts(spec, source, nominal, problems)
     conditions = resolve_conditions(spec, t_end, n_steps, problems)
+    cooperation = resolve_cooperation(spec, t_end, problems)
 
     if problems.items:
         raise ScenarioFileError(source, problems.items)
 
     # every value is checked by now; the dataclasses check again (see resolve)
-    return _build(spec, path, t_end, vessels, built, conditions)
+    scenario = _build(spec, path, t_end, vessels, built, conditions, cooperation)
+    check_runs(scenario, source)
+    return scenario
 
 
 def _scheme_parts(spec: ScenarioFile, source: str, nominal, problems: _Problems) -> dict:
@@ -667,6 +687,7 @@ def _build(
     vessels: list[dict],
     built: dict,
     conditions: Conditions | None = None,
+    cooperation: tuple = (None, None, None),
 ) -> Scenario:
     sim = spec.simulation
     options = SimulationOptions(
@@ -741,6 +762,9 @@ def _build(
         choices=choices,
         reference=reference_of(spec, spec.name),
         conditions=conditions,
+        formation=cooperation[0],
+        network=cooperation[1],
+        avoidance=cooperation[2],
     )
 
 

@@ -47,8 +47,55 @@ _QUANTITY = re.compile(
 _QUANTITY_HELP = "a number, or a string such as '40 pi', '-pi/2' or '1 deg'"
 
 
-def parse_quantity(text: str) -> float:
-    """``"40 pi"`` -> 40 pi, ``"-pi/2"`` -> -pi/2, ``"1 deg"`` -> radians(1), ``"2.5"`` -> 2.5."""
+UNITS: dict[str, tuple[str, dict[str, float]]] = {
+    "m": ("a length", {"m": 1.0, "km": 1000.0, "cm": 0.01, "mm": 0.001}),
+    "s": ("a time", {"s": 1.0, "ms": 0.001, "min": 60.0}),
+    "Hz": ("a rate", {"Hz": 1.0, "kHz": 1000.0}),
+    "m/s": ("a speed", {"m/s": 1.0, "kn": 1852.0 / 3600.0}),
+}
+"""The units a field of one of these dimensions may be written in (SI unit -> (what it
+measures, {unit: its size in the SI unit})): ``"0.2 s"``, ``"200 ms"``, ``"10 Hz"``,
+``"4 m"``, ``"0.05 m/s"``, ``"2 kn"``. A bare number is in the SI unit."""
+_UNIT_TAIL = re.compile(r"(?P<unit>[A-Za-z]+(/[A-Za-z]+)?)\s*$")
+
+
+def parse_quantity(text: str, unit: str | None = None) -> float:
+    """``"40 pi"`` -> 40 pi, ``"-pi/2"`` -> -pi/2, ``"1 deg"`` -> radians(1), ``"2.5"`` -> 2.5.
+
+    With ``unit`` (a key of :data:`UNITS`: "m", "s", "Hz", "m/s") the text may end with a
+    unit of that dimension, converted to the SI unit: ``parse_quantity("200 ms", "s")`` ->
+    0.2. A unit of another dimension, or degrees in a quantity that is not an angle, is an
+    error that says what the field measures.
+    """
+    if unit is None:
+        return _parse_number(text)
+    what, sizes = UNITS[unit]
+    examples = [repr(f"2 {u}") for u in sizes]
+    help_text = f"expected {what} in {unit}: a number, or a string such as " + (
+        f"{', '.join(examples[:-1])} or {examples[-1]}" if len(examples) > 1 else examples[0]
+    )
+    body, factor = text, 1.0
+    tail = _UNIT_TAIL.search(text)
+    if tail and tail["unit"] not in ("pi", "deg"):
+        written = tail["unit"]
+        if written not in sizes:
+            other = next((w for w, (_, s) in UNITS.items() if written in s), None)
+            is_what = f" ({UNITS[other][0]})" if other is not None else ""
+            raise ValueError(f"{help_text}; got {clip_text(repr(text))}{is_what}")
+        body, factor = text[: tail.start()], sizes[written]
+    if "deg" in body:
+        raise ValueError(f"{help_text}; got {clip_text(repr(text))} (degrees are for angles)")
+    try:
+        value = _parse_number(body)
+    except ValueError:
+        raise ValueError(f"{help_text}; got {clip_text(repr(text))}") from None
+    value *= factor
+    if not math.isfinite(value):
+        raise ValueError(f"{clip_text(repr(text))} overflows; expected a finite number")
+    return value
+
+
+def _parse_number(text: str) -> float:
     m = _QUANTITY.match(text)
     if not m or not (m["num"] or m["unit"]):
         raise ValueError(f"expected {_QUANTITY_HELP}, got {clip_text(repr(text))}")
@@ -69,11 +116,11 @@ def parse_quantity(text: str) -> float:
     return value
 
 
-def _number_in(value: Any) -> Any:
+def _number_in(value: Any, unit: str | None = None) -> Any:
     if isinstance(value, bool):
         raise ValueError(f"expected {_QUANTITY_HELP}, got a boolean")
     if isinstance(value, str):
-        return parse_quantity(value)
+        return parse_quantity(value, unit)
     return value
 
 
@@ -87,6 +134,16 @@ def _triple_in(value: Any) -> Any:
 def _bounded(**bounds) -> Any:
     """A number (or a string with pi or deg) within ``bounds`` (Pydantic's gt, ge, lt, le)."""
     return Annotated[float, BeforeValidator(_number_in), Field(strict=True, **bounds)]
+
+
+def _in_units(unit: str, **bounds) -> Any:
+    """A number in the SI unit ``unit``, or a string with a unit of its dimension
+    (:data:`UNITS`), within ``bounds``."""
+    return Annotated[
+        float,
+        BeforeValidator(lambda v: _number_in(v, unit)),
+        Field(strict=True, **bounds),
+    ]
 
 
 _M = MAX_MAGNITUDE

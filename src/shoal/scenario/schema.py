@@ -37,6 +37,7 @@ from shoal.scenario.conditions import (
     HullRef,
     SensorsSpec,
 )
+from shoal.scenario.cooperation import AvoidanceSpec, FormationSpec, NetworkSpec
 from shoal.scenario.quantities import (
     MAX_MAGNITUDE,
     Angle,
@@ -325,13 +326,6 @@ class VesselSpec(_Model):
     hull: HullRef | None = None
 
 
-class FormationSpec(_Model):
-    """Offsets of the followers in the leader frame (m, m, rad), and their least spacing (m)."""
-
-    offsets: list[Pose] | None = None
-    min_separation: NonNegative = 1.0
-
-
 class EsoSpec(_Model):
     """The nonlinear ESO (Eq. 9): gains, fal exponent beta and linear zones delta."""
 
@@ -506,6 +500,10 @@ class ScenarioFile(_Model):
     environment: EnvironmentSpec | None = None
     sensors: SensorsSpec | None = None
     actuators: ActuatorsSpec | None = None
+    # the fleet that communicates (formation law above, shoal.scenario.cooperation): the
+    # links between the vessels and collision avoidance; omitted: none
+    network: NetworkSpec | None = None
+    avoidance: AvoidanceSpec | None = None
 
 
 # ---------------------------------------------------------------------------
