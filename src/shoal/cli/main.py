@@ -379,6 +379,7 @@ def _run_and_write(
     """The body of `shoal run` once the output folder is checked and locked."""
     from shoal.report.results import results_folder
     from shoal.safety import OutputTargetError
+    from shoal.scenario.cooperation import cooperation_summary
     from shoal.scenario.toml import dump_spec
 
     console.print(
@@ -390,6 +391,8 @@ def _run_and_write(
     if scenario.conditions is not None:
         for line in scenario.conditions.summary().splitlines():
             console.print(f"  at sea: {plain(line)}")
+    for line in cooperation_summary(scenario):  # the formation law, network and avoidance
+        console.print(f"  {plain(line)}")
     t0 = time.perf_counter()
     try:
         result = _simulate(scenario.runs(), options, "simulating")

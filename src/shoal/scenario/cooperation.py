@@ -78,6 +78,7 @@ __all__ = [
     "NetworkSpec",
     "AvoidanceSpec",
     "resolve_cooperation",
+    "followed",
     "follower_offsets",
     "check_runs",
     "cooperation_summary",
@@ -139,7 +140,8 @@ def _edge_in(value: Any) -> tuple:
     return (sender, receiver, weight)
 
 
-Edge = Annotated[tuple[int | str, int, float], PlainValidator(_edge_in)]
+# (sender, receiver, weight); Any: serialised as it is (a tuple, a list in JSON)
+Edge = Annotated[Any, PlainValidator(_edge_in)]
 VesselNumber = Annotated[int, Field(strict=True, ge=1, le=_MAX_VESSEL)]
 
 
@@ -460,6 +462,15 @@ def _formation(spec: ScenarioFile, problems: _Problems):
     return None  # the virtual leader: the paper's runs, as they were
 
 
+def followed(spec: ScenarioFile) -> set[int]:
+    """The vessels (0-based) a leader-follower formation lists as followers: their offsets
+    may be left out (each is its slot behind its leader, :func:`follower_offsets`)."""
+    f = spec.formation
+    if f.law != "leader-follower" or not f.followers:
+        return set()
+    return {fs.vessel - 1 for fs in f.followers}
+
+
 def follower_offsets(spec: ScenarioFile, offsets: list) -> dict[int, tuple[str, tuple | None]]:
     """A leader-follower formation's slots: {vessel index: (its follower's field, its slot
     [x, y, psi] in the virtual leader's frame, or None where its leader's is unknown)}, down
@@ -471,9 +482,12 @@ def follower_offsets(spec: ScenarioFile, offsets: list) -> dict[int, tuple[str, 
         return {}
     n = len(offsets)
     of: dict[int, tuple[int, FollowerSpec]] = {}
+    twice = {fs.vessel for fs in f.followers if sum(g.vessel == fs.vessel for g in f.followers) > 1}
     for k, fs in enumerate(f.followers):
         if fs.vessel <= n and fs.leader <= n and fs.vessel != fs.leader:
-            of.setdefault(fs.vessel - 1, (k, fs))
+            of[fs.vessel - 1] = (k, fs)
+    for v in twice:  # which leader it has is unknown (reported), and so is its slot
+        of.pop(v - 1, None)
     slots = {i: tuple(offsets[i]) for i in range(n) if i not in of and offsets[i] is not None}
     grew = True
     while grew:

@@ -125,6 +125,7 @@ from shoal.scenario.conditions import resolve_conditions
 from shoal.scenario.cooperation import (
     check_follower_offset,
     check_runs,
+    followed,
     follower_offsets,
     resolve_cooperation,
 )
@@ -463,7 +464,7 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
             f"expected one offset per vessel ({n}), got {len(offsets_list)}",
         )
     vessels, offsets, offset_fields = [], [], []
-    followed = set(follower_offsets(spec, [None] * n))
+    followers = followed(spec)
     nominal_cache: dict[str, VesselParameters | None] = {}
 
     def params(ref, field):
@@ -515,7 +516,7 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
         else:
             offset_fields.append(f"{at}.offset")
             # a follower's offset is its slot behind its leader (follower_offsets, below)
-            if offsets_list is None and i not in followed:
+            if offsets_list is None and i not in followers:
                 problems.add(
                     f"{at}.offset",
                     "required field is missing (the formation offset [x, y, psi] in the leader "

@@ -265,27 +265,40 @@ def apply_value(data: dict, leaves: Sequence[Trail], value: Any, operation: str)
         node[key] = _combine(old, value, operation, _fmt(trail))
 
 
+SAMPLE_SEEDED = ("environment", "network")
+"""The sections whose ``seed`` a sweep's [set] may make "sample": each sample its own sea
+(``environment.seed``), its own losses and delays (``network.seed``)."""
+
+
+def sample_seeded(data: dict) -> list[str]:
+    """The sections of ``data`` whose seed is "sample"."""
+    sections = [(k, data.get(k)) for k in SAMPLE_SEEDED]
+    return [k for k, v in sections if isinstance(v, dict) and v.get("seed") == SEED_FROM_SAMPLE]
+
+
 def seed_from_sample(data: dict, sample_seed: int) -> None:
     """``environment.seed = "sample"`` (a sweep's [set]) becomes the sea seed of the sample
-    whose seed is ``sample_seed`` (:func:`shoal.study.sampling.sea_seed`), in place."""
-    from shoal.study.sampling import sea_seed
+    whose seed is ``sample_seed`` (:func:`shoal.study.sampling.sea_seed`), and
+    ``network.seed = "sample"`` its network seed (:func:`shoal.study.sampling.network_seed`),
+    in place."""
+    from shoal.study.sampling import network_seed, sea_seed
 
-    env = data.get("environment")
-    if isinstance(env, dict) and env.get("seed") == SEED_FROM_SAMPLE:
-        env["seed"] = sea_seed(sample_seed)
+    derive = {"environment": sea_seed, "network": network_seed}
+    for key in sample_seeded(data):
+        data[key]["seed"] = derive[key](sample_seed)
 
 
 def resolve_data(data: dict, source: str):
     """A :class:`shoal.Scenario` from scenario-file data, through S's loader.
 
-    ``environment.seed = "sample"`` left in ``data`` (a sweep's base, which no sample owns;
-    every case has its own seed by then, :func:`seed_from_sample`) reads as seed 0.
+    ``environment.seed = "sample"`` (or ``network.seed``) left in ``data`` (a sweep's base,
+    which no sample owns; every case has its own seed by then, :func:`seed_from_sample`)
+    reads as seed 0.
 
     Raises :class:`ScenarioFileError` with the loader's own field names.
     """
-    env = data.get("environment")
-    if isinstance(env, dict) and env.get("seed") == SEED_FROM_SAMPLE:
-        data = {**data, "environment": {**env, "seed": 0}}
+    for key in sample_seeded(data):
+        data = {**data, key: {**data[key], "seed": 0}}
     try:
         spec = ScenarioFile.model_validate(data)
     except ValidationError:

@@ -15,6 +15,7 @@ __all__ = [
     "sample_seed",
     "sample_seeds",
     "sea_seed",
+    "network_seed",
 ]
 
 # ---------------------------------------------------------------------------
@@ -37,6 +38,18 @@ def sea_seed(sample_seed: int) -> int:
     SeedSequence, so the sea and the sensor noise share no stream with the sample's draws
     (63 bits)."""
     state = np.random.SeedSequence([int(sample_seed), _SEA_TAG]).generate_state(1, np.uint64)
+    return int(state[0] >> np.uint64(1))
+
+
+_NETWORK_TAG = 0x11E7_5EED  # entropy word of the networks: apart from the seas and the draws
+
+
+def network_seed(sample_seed: int) -> int:
+    """``network.seed`` of a sample of a sweep that sets ``"network.seed" = "sample"``: each
+    sample its own losses and delays, from the sample's seed (the results' ``seed`` column)
+    through a SeedSequence of its own, apart from the sea's (:func:`sea_seed`) and the
+    sample's draws (63 bits)."""
+    state = np.random.SeedSequence([int(sample_seed), _NETWORK_TAG]).generate_state(1, np.uint64)
     return int(state[0] >> np.uint64(1))
 
 

@@ -87,7 +87,6 @@ from pydantic import (
 )
 
 from shoal.scenario.bundled import find_scenario
-from shoal.scenario.conditions import SEED_FROM_SAMPLE
 from shoal.scenario.files import _absolute_plugin_files, read_spec
 from shoal.scenario.schema import ScenarioFileError
 from shoal.study.check import _check_cases, _vessel_counts
@@ -103,6 +102,7 @@ from shoal.study.paths import (
     _scheme_value_path,
     _Tree,
     apply_value,
+    sample_seeded,
 )
 from shoal.study.sampling import _uniforms
 from shoal.study.spec import (
@@ -395,18 +395,22 @@ def load_sweep(
     # --- samples
     randoms = [p for p in params if p.kind == "random"]
     n_samples = samples if samples is not None else spec.samples
-    # "environment.seed" = "sample": each sample has its own sea, random without draws
-    env = tree.data.get("environment")
-    seas = isinstance(env, dict) and env.get("seed") == SEED_FROM_SAMPLE
+    # "environment.seed" = "sample": each sample has its own sea, random without draws (and
+    # "network.seed" = "sample": its own losses and delays)
+    seeded = sample_seeded(tree.data)
+    seas = bool(seeded)
     if (randoms or seas) and n_samples is None:
-        what = f"{randoms[0].field} is random" if randoms else "each sample has its own sea"
+        own = {"environment": "sea", "network": "losses and delays"}
+        what = (f"{randoms[0].field} is random" if randoms
+                else f"each sample has its own {' and '.join(own[k] for k in seeded)}")  # fmt: skip
         problems.append(("samples", f"required: {what}; how many draws?"))
     if not (randoms or seas) and n_samples is not None and n_samples > 1:
         problems.append(
             (
                 "samples",
                 f"{n_samples} samples would repeat identical runs: no parameter has a "
-                'distribution (nor is "environment.seed" = "sample"); expected 1 or none',
+                'distribution (nor is "environment.seed" or "network.seed" = "sample"); '
+                "expected 1 or none",
             )
         )
     if samples is not None and samples < 1:
