@@ -598,3 +598,13 @@ def test_a_network_per_sample_needs_samples(tmp_path):
         _sweep(tmp_path, '[set]\n"network.seed" = "sample"\n')
     ((field, msg),) = info.value.problems
     assert field == "samples" and "losses and delays" in msg
+
+
+def test_the_papers_data_and_show_keep_their_form():
+    """No law given: the sweep's base data (its fingerprint) is as before laws existed, and
+    `shoal show` writes the default law out."""
+    spec = read_spec("fleet.toml", text=to_toml(_with()))
+    data = spec.model_dump(mode="json", exclude_none=True)
+    assert data["formation"] == {"min_separation": 1.0}
+    assert "network" not in data and "avoidance" not in data
+    assert '[formation]\nmin_separation = 1.0\nlaw = "virtual-leader"\n' in dump_spec(spec)

@@ -181,11 +181,18 @@ class FormationSpec(_Model):
 
     offsets: list[Pose] | None = None
     min_separation: NonNegative = 1.0
-    law: Literal[LAWS] = "virtual-leader"  # type: ignore[valid-type]
+    # omitted: the virtual leader's (and left out of the sweep's base data, so that the
+    # fingerprints of the sweeps made before laws existed stay as they were)
+    law: Literal[LAWS] | None = None  # type: ignore[valid-type]
     topology: Literal[TOPOLOGIES] | None = None  # type: ignore[valid-type]
     edges: Annotated[list[Edge], Field(min_length=1)] | None = None
     pinned: list[VesselNumber] | None = None
     followers: list[FollowerSpec] | None = None
+
+    @property
+    def law_name(self) -> str:
+        """The law, the virtual leader's where none is given."""
+        return self.law or LAWS[0]
 
 
 # ---------------------------------------------------------------------------
@@ -443,21 +450,21 @@ def _formation(spec: ScenarioFile, problems: _Problems):
     f = spec.formation
     n = len(spec.vessels)
     for key in ("topology", "edges", "pinned"):
-        if getattr(f, key) is not None and f.law != "consensus":
+        if getattr(f, key) is not None and f.law_name != "consensus":
             problems.add(
                 f"formation.{key}",
-                f"applies to law = 'consensus'; this formation's law is {f.law!r}: expected "
+                f"applies to law = 'consensus'; this formation's law is {f.law_name!r}: expected "
                 f"formation.law = 'consensus', or no {key}",
             )
-    if f.followers is not None and f.law != "leader-follower":
+    if f.followers is not None and f.law_name != "leader-follower":
         problems.add(
             "formation.followers",
-            f"applies to law = 'leader-follower'; this formation's law is {f.law!r}: expected "
+            f"applies to law = 'leader-follower'; this formation's law is {f.law_name!r}: expected "
             "formation.law = 'leader-follower', or no followers",
         )
-    if f.law == "consensus":
+    if f.law_name == "consensus":
         return _consensus(f, n, problems)
-    if f.law == "leader-follower":
+    if f.law_name == "leader-follower":
         return _leader_follower(f, n, problems)
     return None  # the virtual leader: the paper's runs, as they were
 
@@ -466,7 +473,7 @@ def followed(spec: ScenarioFile) -> set[int]:
     """The vessels (0-based) a leader-follower formation lists as followers: their offsets
     may be left out (each is its slot behind its leader, :func:`follower_offsets`)."""
     f = spec.formation
-    if f.law != "leader-follower" or not f.followers:
+    if f.law_name != "leader-follower" or not f.followers:
         return set()
     return {fs.vessel - 1 for fs in f.followers}
 
@@ -478,7 +485,7 @@ def follower_offsets(spec: ScenarioFile, offsets: list) -> dict[int, tuple[str, 
     given). Empty for the other laws. Malformed followers (checked by
     :func:`resolve_cooperation`) are left out."""
     f = spec.formation
-    if f.law != "leader-follower" or not f.followers:
+    if f.law_name != "leader-follower" or not f.followers:
         return {}
     n = len(offsets)
     of: dict[int, tuple[int, FollowerSpec]] = {}
@@ -524,11 +531,11 @@ def _network(spec: ScenarioFile, law, t_end: float, problems: _Problems) -> Netw
     net = spec.network
     if net is None:
         return None
-    if law is None and spec.formation.law != "virtual-leader":
+    if law is None and spec.formation.law_name != "virtual-leader":
         return None  # the law's own problems are reported; the network waits for it
     if law is None or not law.communicates:
         what = ("the virtual leader's: every vessel knows the leader, none sends"
-                if law is None else f"{spec.formation.law!r} over a graph without links "
+                if law is None else f"{spec.formation.law_name!r} over a graph without links "
                 "between vessels")  # fmt: skip
         problems.add(
             "network",

@@ -25,6 +25,7 @@ def dump_spec(spec: ScenarioFile) -> str:
     data = spec.model_dump(mode="json", exclude_none=True)
     if spec.simulation.t_end is None:
         data["simulation"]["t_end"] = resolve(spec).options.t_end
+    data["formation"].setdefault("law", spec.formation.law_name)  # omitted: the virtual leader
     return to_toml(data)
 
 
