@@ -608,3 +608,19 @@ def test_the_papers_data_and_show_keep_their_form():
     assert data["formation"] == {"min_separation": 1.0}
     assert "network" not in data and "avoidance" not in data
     assert '[formation]\nmin_separation = 1.0\nlaw = "virtual-leader"\n' in dump_spec(spec)
+
+
+def test_the_readme_example_loads():
+    import tomllib
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    section = readme.split("### Formation laws, network and collision avoidance", 1)[1]
+    block = section.split("```toml\n", 1)[1].split("```", 1)[0]
+    example = tomllib.loads(block)
+    scenario = _load(_with(**example))
+    assert scenario.formation.graph == Graph.named("ring", 3, [0])
+    assert (scenario.network.rate, scenario.network.delay, scenario.network.jitter) == (
+        10.0, 0.2, 0.05,
+    )  # fmt: skip
+    assert scenario.network.trigger == EventTrigger(position=0.1, heading=2 * DEG)
+    assert [o.radius for o in scenario.avoidance.obstacles] == [3.0, 2.0]

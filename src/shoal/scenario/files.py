@@ -53,7 +53,9 @@ default filled in)::
     eta0 = [-10, 46, "1 deg"]          # initial [x, y, psi]
     offset = [0, 0, 0]                 # formation offset in the leader frame (or formation.offsets)
 
-    [formation]                        # offsets = [[x, y, psi], ...], min_separation (m)
+    [formation]                        # offsets = [[x, y, psi], ...], min_separation (m),
+                                       # law, topology/edges/pinned, followers; with
+    [network] [avoidance]              # shoal.scenario.cooperation's sections
     [eso]                              # gains ("bandwidth", "printed" or [l1, l2, l3]),
                                        # bandwidth (w0, rad/s), beta, delta
     [hgo]                              # gain (Y, 1/s)
