@@ -318,6 +318,7 @@ BAD = [
     ({"formation": RING, "network": {"jitter": "-1 ms"}}, "network.jitter", ">= 0"),
     ({"formation": RING, "network": {"delay": "0.2 m"}}, "network.delay", "(a length)"),
     ({"formation": RING, "network": {"delay": 25}}, "network.delay", "before t_end"),
+    ({"formation": RING, "network": {"delay": 20}}, "network.delay", "before t_end"),
     ({"formation": RING, "network": {"loss": 1.0}}, "network.loss", "expected a number < 1"),
     ({"formation": RING, "network": {"loss": {"model": "gilbert-elliott", "p_good_bad": 0.1,
                                               "p_bad_good": 0}}},
@@ -624,3 +625,28 @@ def test_the_readme_example_loads():
     )  # fmt: skip
     assert scenario.network.trigger == EventTrigger(position=0.1, heading=2 * DEG)
     assert [o.radius for o in scenario.avoidance.obstacles] == [3.0, 2.0]
+
+
+def test_a_followers_slot_keeps_the_least_spacing():
+    close = {"vessel": 3, "leader": 1, "distance": "50 cm", "bearing": 0}
+    data = _with(formation={"law": "leader-follower", "followers": [close]})
+    del data["vessels"][2]["offset"]
+    ((field, msg),) = _problems(data)
+    assert field == "formation.followers.1"
+    assert "vessel 3 on the same spot as vessel 1 (0.5 m apart)" in msg
+
+
+def test_what_only_the_run_checks_is_reported_at_its_section():
+    import dataclasses
+
+    from shoal.scenario.cooperation import check_runs
+
+    scenario = _load(_with())
+    with pytest.raises(ScenarioFileError) as info:
+        check_runs(dataclasses.replace(scenario, network=Network()), "fleet.toml")
+    ((field, msg),) = info.value.problems
+    assert field == "network" and "sends no messages" in msg
+    lf = LeaderFollower((Follower(1, 0, 4.0, 0.0), Follower(0, 1, 4.0, 0.0)))
+    with pytest.raises(ScenarioFileError) as info:
+        check_runs(dataclasses.replace(scenario, formation=lf), "fleet.toml")
+    assert info.value.fields == ["formation"]
