@@ -32,6 +32,18 @@ One step advances the whole fleet: every stage first measures every vessel, hand
 fleet's measurements (as communicated) to each vessel's controller (``fleet``, shape
 (n_vessels, 8), and the vessel's index), then evaluates each vessel's derivative. The
 leader's state is shared by all vessels at a stage time.
+
+Fleets that communicate
+-----------------------
+A cooperative run (``NETWORK``: a formation law other than the virtual leader, a network or
+collision avoidance; :mod:`shoal.engine.network`) takes the fleet path. At the start of
+each step every vessel is measured, those due send a message, each link draws its fate and
+every message due is delivered (:func:`shoal.engine.network.network_step`); within the step
+the messages held do not change. Each vessel's controller tracks the reference fused from
+its leader slot and the messages it holds (``eta_r``), and the repulsion of the other
+vessels and the obstacles is added to its command; ``eta_d`` and ``eta_e`` (and so the
+metrics) stay the ideal slots. A coupled controller sees in ``fleet`` what its vessel
+received.
 """
 
 from __future__ import annotations
@@ -53,6 +65,7 @@ from shoal.engine.network import (
     fused_reference,
     network_step,
     network_totals,
+    receiver_view,
 )
 from shoal.engine.options import (
     _S_CTRL,
@@ -278,10 +291,22 @@ def _net_avoid(vd, sv, v, meas, cout):
     cout[1] += f1
 
 
+@kernel(inline="always")
+def _fleet_as_sensed(vd, sv, v, fleet):
+    """``fleet`` as :func:`_communicate` filled it."""
+
+
+@kernel(inline="always")
+def _fleet_as_received(vd, sv, v, fleet):
+    """Under a network a coupled controller sees what its vessel received."""
+    receiver_view(vd[13], v, sv[11], fleet)
+
+
 if NETWORK:
     _fuse, _tracked, _avoid = _net_fuse, _net_tracked, _net_avoid
 else:
     _fuse, _tracked, _avoid = _no_fuse, _ideal_tracked, _no_avoid
+_view_fleet = _fleet_as_received if (NETWORK and COUPLED) else _fleet_as_sensed
 
 
 @kernel(inline="always")
@@ -488,6 +513,7 @@ def _world_rhs(vd, sv, held, v, t, xp, xo, meas, fleet, dxp, dxo):
     th, cout, tau_s = sv[2], sv[3], sv[4]
     _time_terms(vd, sv, t)
     obs_estimate(obs_p, m, xo, meas, th)
+    _view_fleet(vd, sv, v, fleet)
     control(vd[9], m, t, meas, _tracked(sv), th, fleet, v, cout)
     _avoid(vd, sv, v, meas, cout)
     actuator_command(vd[10], cout, vd[4], tau_s)
@@ -561,6 +587,7 @@ def _vessel_rhs(vd, sv, held, v, t, xp, xo, meas, fleet, dxp, dxo):
     th, cout, tau = sv[2], sv[3], sv[4]
     _time_terms(vd, sv, t)
     obs_estimate(obs_p, m, xo, meas, th)
+    _view_fleet(vd, sv, v, fleet)
     control(vd[9], m, t, meas, _tracked(sv), th, fleet, v, cout)
     _avoid(vd, sv, v, meas, cout)
     _actuate(cout, vd[4], tau)
@@ -589,6 +616,7 @@ def _sample(vd, sv, held, v, t, period, xo, meas, fleet):
     th, cout, tau = sv[2], sv[3], sv[4]
     _time_terms(vd, sv, t)
     obs_estimate(obs_p, m, xo, meas, th)
+    _view_fleet(vd, sv, v, fleet)
     control(vd[9], m, t, meas, _tracked(sv), th, fleet, v, cout)
     _avoid(vd, sv, v, meas, cout)
     _command(vd, cout, tau)
