@@ -38,6 +38,8 @@ _KERNEL_MODULES = (
     "engine/codegen.py",
     "engine/world.py",
     "engine/rng.py",
+    "engine/network.py",
+    "guidance/avoidance.py",
     "environment/wind.py",
     "environment/waves.py",
 )  # fmt: skip

@@ -48,7 +48,8 @@ N_OFFRING, N_OFFLINK = 44, 45
 N_SHARE = 46  # 0: a message carries the sender's measured state; 1: its reference
 N_NREF = 47  # 9: the vessel's last fused reference (eta_r and its two derivatives)
 N_PREDICT = 56  # 1: a message held is extrapolated by its age before it is used
-N_OBS = 57  # obstacles start here
+N_DAMP = 57  # the avoidance's damping of the approach speed (N s/m)
+N_OBS = 58  # obstacles start here
 L_SEND, L_A, L_DELTA, L_GE, L_HELD = 0, 1, 2, 5, 6
 L_ARR = L_HELD + NM
 _HEADER = N_OBS
@@ -140,6 +141,7 @@ def pack_network(grp, options) -> np.ndarray:
                 row[N_NOBS] = len(av.obstacles)
                 row[N_COLL] = av.collision
                 row[N_VES] = 1.0 if av.vessels else 0.0
+                row[N_DAMP] = av.damping
                 for m, o in enumerate(av.obstacles):
                     row[N_OBS + 3 * m : N_OBS + 3 * m + 3] = (o.x, o.y, o.radius)
             for m in range(ring):
@@ -351,6 +353,7 @@ def avoidance_force(row, v, meas_all, meas, f_out):
     r = row[N_SAFE]
     big = row[N_DET]
     k = row[N_GAIN]
+    c = row[N_DAMP]
     x = meas[0]
     y = meas[1]
     if row[N_VES] > 0.5:
@@ -362,6 +365,10 @@ def avoidance_force(row, v, meas_all, meas, f_out):
             d = math.sqrt(dx * dx + dy * dy)
             if d < big and d > 0.0:
                 g = k * repulsion(d, r, big) / d
+                # closing speed along the line of centres (> 0: approaching)
+                closing = -(dx * (meas[3] - meas_all[w, 3]) + dy * (meas[4] - meas_all[w, 4])) / d
+                if closing > 0.0:
+                    g += c * closing / d
                 f_out[0] += g * dx
                 f_out[1] += g * dy
     for m in range(int(row[N_NOBS])):
@@ -373,6 +380,9 @@ def avoidance_force(row, v, meas_all, meas, f_out):
         d = dc - row[N_OBS + 3 * m + 2]
         if d < big and dc > 0.0:
             g = k * repulsion(d, r, big) / dc
+            closing = -(dx * meas[3] + dy * meas[4]) / dc
+            if closing > 0.0:
+                g += c * closing / dc
             f_out[0] += g * dx
             f_out[1] += g * dy
 

@@ -12,7 +12,11 @@ F = -k grad_p V, earth frame (N; k in N m)::
 
     F = k 4 d (R^2 - d^2) (R^2 - r^2) / (d^2 - r^2)^3  (p - p_o) / ||p - p_o||,  r < d < R
 
-summed over the vessels and obstacles within R; at d <= r it takes its value at
+plus, with ``damping`` c > 0, a brake on the closing speed s = -d_dot > 0 (N)::
+
+    F_c = c s (p - p_o) / ||p - p_o||,     d < R, s > 0
+
+summed over the vessels and obstacles within R; at d <= r the field takes its value at
 d = r + (R - r) / 1000, so it stays finite (the actuator clip bounds it anyway). It is
 added to the controller's command in the body frame, tau_c[0:2] += R(psi)^T F, before the
 clip: ``tau_c`` records the sum, ``tau_avoid`` the repulsion. The positions are the
@@ -63,6 +67,9 @@ class Avoidance:
         obstacles: static circles.
         vessels: whether the vessels repel each other (else only the obstacles repel).
         collision_distance: below this distance (m) it counts as a collision; None: r / 2.
+        damping: c (N s/m): a brake on the speed at which the vessel closes on another
+            vessel or an obstacle within the detection radius (0: the potential field
+            alone).
     """
 
     safety_radius: float
@@ -71,6 +78,7 @@ class Avoidance:
     obstacles: tuple[Obstacle, ...] = ()
     vessels: bool = True
     collision_distance: float | None = None
+    damping: float = 0.0
 
     def __post_init__(self) -> None:
         r = _real("Avoidance", "safety_radius", self.safety_radius)
@@ -84,6 +92,8 @@ class Avoidance:
             )
         if not k >= 0:
             raise ValueError(f"Avoidance.gain must be >= 0 (N m), got {k!r}")
+        if not _real("Avoidance", "damping", self.damping) >= 0:
+            raise ValueError(f"Avoidance.damping must be >= 0 (N s/m), got {self.damping!r}")
         object.__setattr__(self, "obstacles", tuple(self.obstacles))
         for o in self.obstacles:
             if not isinstance(o, Obstacle):

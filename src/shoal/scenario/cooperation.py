@@ -49,7 +49,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 from pydantic import BeforeValidator, Field, PlainValidator
 
 from shoal.guidance.avoidance import Avoidance, Obstacle
-from shoal.guidance.formation import Consensus, Follower, LeaderFollower
+from shoal.guidance.formation import SHARES, Consensus, Follower, LeaderFollower
 from shoal.guidance.graph import LEADER, TOPOLOGIES, Graph
 from shoal.guidance.path import MAX_LENGTH, MAX_TURN
 from shoal.model.network import BernoulliLoss, EventTrigger, GilbertElliottLoss, Network
@@ -188,6 +188,8 @@ class FormationSpec(_Model):
     edges: Annotated[list[Edge], Field(min_length=1)] | None = None
     pinned: list[VesselNumber] | None = None
     followers: list[FollowerSpec] | None = None
+    # consensus: what a message carries (shoal.guidance.formation.Consensus.share)
+    share: Literal[SHARES] | None = None  # type: ignore[valid-type]
 
     @property
     def law_name(self) -> str:
@@ -278,6 +280,7 @@ class NetworkSpec(_Model):
     seed: Annotated[int, BeforeValidator(_network_seed_in), Field(strict=True, ge=0, lt=2**63)] = (
         _default(Network, "seed")
     )
+    predict: bool = _default(Network, "predict")
 
 
 # ---------------------------------------------------------------------------
@@ -296,14 +299,18 @@ class ObstacleSpec(_Model):
 class AvoidanceSpec(_Model):
     """[avoidance]: the repulsive field (:class:`shoal.guidance.avoidance.Avoidance`):
     ``safety_radius`` r and ``detection_radius`` R > r (m), ``gain`` k (N m), whether the
-    ``vessels`` repel each other, the ``collision_distance`` (m; omitted: r / 2) and the
-    ``obstacles``."""
+    ``vessels`` repel each other, the ``collision_distance`` (m; omitted: r / 2), the
+    ``damping`` c of the closing speed (N s/m) and the ``obstacles``."""
 
     safety_radius: PositiveLength = Field(description="r, the distance to keep (m)")
     detection_radius: PositiveLength = Field(description="R > r: nothing repels beyond it (m)")
     gain: _bounded(ge=0, le=_M) = Field(description="k, the field's gain (N m)")
     vessels: Annotated[bool, Field(strict=True)] = _default(Avoidance, "vessels")
     collision_distance: PositiveLength | None = _default(Avoidance, "collision_distance")
+    damping: _bounded(ge=0, le=_M) = Field(
+        default=_default(Avoidance, "damping"),
+        description="c, the brake on the closing speed (N s/m)",
+    )
     obstacles: list[ObstacleSpec] = []
 
 
@@ -395,7 +402,7 @@ def _consensus(f: FormationSpec, n: int, problems: _Problems) -> Consensus | Non
     except ValueError as exc:
         problems.add(field, str(exc))
         return None
-    return Consensus(graph)
+    return Consensus(graph, share=f.share or "state")
 
 
 def _leader_follower(f: FormationSpec, n: int, problems: _Problems) -> LeaderFollower | None:
@@ -449,7 +456,7 @@ def _leader_follower(f: FormationSpec, n: int, problems: _Problems) -> LeaderFol
 def _formation(spec: ScenarioFile, problems: _Problems):
     f = spec.formation
     n = len(spec.vessels)
-    for key in ("topology", "edges", "pinned"):
+    for key in ("topology", "edges", "pinned", "share"):
         if getattr(f, key) is not None and f.law_name != "consensus":
             problems.add(
                 f"formation.{key}",
@@ -595,6 +602,7 @@ def _network(spec: ScenarioFile, law, t_end: float, problems: _Problems) -> Netw
         loss=loss,
         trigger=trigger,
         seed=net.seed,
+        predict=net.predict,
     )
 
 
@@ -629,6 +637,7 @@ def _avoidance(spec: ScenarioFile, problems: _Problems) -> Avoidance | None:
         obstacles=obstacles,
         vessels=a.vessels,
         collision_distance=a.collision_distance,
+        damping=a.damping,
     )
 
 
