@@ -32,6 +32,9 @@ Fig. 14    the norms of theta and theta_hat per vessel: force (N), moment (N m)
 Fig. 15    the estimation error per vessel: force (N), moment (N m)
 Fig. 16-18 with conditions: sea state, environmental loads, measurements
            (:mod:`shoal.report.sea_figures`)
+Fig. 19-21 a fleet that communicates: its graph, its messages, its least
+           distances (:mod:`shoal.report.network_figures`); obstacles are drawn on
+           Figs. 4 and 5
 =========  ===============================================================
 
 Figures 9-15 are of one scheme: SC-ESO if present and not diverged, else the
@@ -320,6 +323,9 @@ def _fig_formation(results: Results, scheme: str, every: float) -> FigureOut:
             ha="center",
             va="bottom",
         )
+    from shoal.report.network_figures import draw_obstacles
+
+    draw_obstacles(ax, results, scheme)
     _chart(ax)
     ax.set_aspect("equal", adjustable="datalim")
     ax.legend(fontsize=8, loc="best")
@@ -352,6 +358,13 @@ def _fig_compare(results: Results, styles) -> FigureOut:
     tracks = [_var(results, "eta", s)[:, :, :2] for s in names if s in ok]
     if lead is not None:
         tracks.append(lead[:, None, :])
+    from shoal.report.network_figures import draw_obstacles, obstacles_of
+
+    for s in names:  # the obstacles inside the limits, their safety rings included
+        obs, safety = obstacles_of(results, s)
+        reach = obs[:, 2] + (safety if np.isfinite(safety) else 0.0)
+        for sign in (-1, 1):
+            tracks.append(np.stack([obs[:, 0] + sign * reach, obs[:, 1] + sign * reach], -1))
     east = _limits(*[a[..., 1] for a in tracks]) if tracks else (-1.0, 1.0)
     north = _limits(*[a[..., 0] for a in tracks]) if tracks else (-1.0, 1.0)
     fig, axes = plt.subplots(
@@ -372,6 +385,10 @@ def _fig_compare(results: Results, styles) -> FigureOut:
             if k == 0:
                 handles.append(h)
                 labels.append("virtual leader")
+        for h in draw_obstacles(ax, results, name, label=k == 0):
+            if k == 0:
+                handles.append(h)
+                labels.append(h.get_label())
         if name not in ok:
             ax.text(
                 0.5,
@@ -715,6 +732,10 @@ def make_figures(
 
         if has_conditions(results):
             builds.extend(sea_figures(results, main))
+    if ok:
+        from shoal.report.network_figures import network_figures
+
+        builds.extend(network_figures(results, main))
     for build in builds:
         with figure_text():  # no LaTeX, whatever the user's matplotlibrc says
             fo = build()

@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from shoal.engine.options import METRIC_FIELDS
+from shoal.engine.options import METRIC_FIELDS, NETWORK_METRIC_FIELDS
 from shoal.engine.simulation import BatchResult
 
 if TYPE_CHECKING:
@@ -147,6 +147,14 @@ def metrics_table(result: BatchResult) -> pd.DataFrame:
     est_mean_after, est_fraction_below_after (|theta_hat - theta| in N, 'after'
     meaning after options.transient); time_formed (s, NaN if never), lost (bool)
     and time_lost (s, NaN if not lost): see the module docstring.
+
+    Only when some run is cooperative (:attr:`shoal.engine.options.Run.cooperative`),
+    the network's and the avoidance's totals follow
+    (:data:`shoal.engine.options.NETWORK_METRIC_FIELDS`): messages_sent (broadcasts),
+    messages_received and messages_lost (on the links into the vessel; counts),
+    min_obstacle_clearance (m, to an obstacle's edge), time_below_safety (s, closer than
+    the safety radius to a vessel or an obstacle), collisions (count) and
+    max_message_age (s); NaN for the runs without them.
     """
     import pandas as pd
 
@@ -159,6 +167,9 @@ def metrics_records(result: BatchResult) -> list[dict]:
     T = opts.n_steps * opts.dt
     rows = []
     f = {name: i for i, name in enumerate(METRIC_FIELDS)}
+    # the network's columns only where some run cooperates: the paper's table stays as it was
+    cooperative = any(run.cooperative for run in result.runs)
+    totals = getattr(result, "network", None)
     for i, run in enumerate(result.runs):
         for v in range(run.n_vessels):
             a = result.accumulators[i, v]
@@ -201,8 +212,24 @@ def metrics_records(result: BatchResult) -> list[dict]:
                 time_lost = left if left >= 0 else np.nan
             row["lost"] = bool(result.diverged[i] or not formed >= 0 or left >= 0)
             row["time_lost"] = time_lost
+            if cooperative:
+                row.update(_network_row(totals, i, v))
             rows.append(row)
     return rows
+
+
+_COUNTS = ("messages_sent", "messages_received", "messages_lost", "collisions")
+"""The totals that are counts: written as whole numbers."""
+
+
+def _network_row(totals: np.ndarray | None, i: int, v: int) -> dict:
+    """The network's and avoidance's totals of run i, vessel v (NaN where not recorded)."""
+    row = {}
+    for k, name in enumerate(NETWORK_METRIC_FIELDS):
+        x = float(totals[i, v, k]) if totals is not None else np.nan
+        # counts as integers (metrics.csv: 120, not 120.0); NaN stays NaN
+        row[name] = int(x) if name in _COUNTS and np.isfinite(x) else x
+    return row
 
 
 PAPER_TABLE3: dict[tuple[str, str], tuple[float, float, float, float]] = {

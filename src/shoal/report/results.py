@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from shoal import safety
-from shoal.engine.options import CHANNELS, WORLD_CHANNELS
+from shoal.engine.options import CHANNELS, NETWORK_CHANNELS, WORLD_CHANNELS
 from shoal.engine.simulation import BatchResult
 from shoal.report.metrics import FU2021, metrics_records, reference_records
 
@@ -60,7 +60,17 @@ _FRAME = {
     "tau_c": _BODY, "tau": _BODY, "theta": _EARTH, "theta_hat": _EARTH,
     "tau_current": _BODY, "tau_wind": _BODY, "tau_wave": _BODY, "tau_drift": _BODY,
     "eta_m": _EARTH, "eta_dot_m": _EARTH,
+    "eta_r": _EARTH, "tau_avoid": _BODY,
 }  # fmt: skip
+_OWN_DOF = {
+    "messages": ("dof_messages", ("sent", "received", "lost")),
+    "clearance": ("dof_clearance", ("vessel", "obstacle", "message_age")),
+}
+"""The network channels whose three components are neither earth nor body axes: their
+own dimension and its labels (:data:`shoal.engine.options.NETWORK_CHANNELS`)."""
+LAW_NAMES = {"VirtualLeader": "virtual leader", "LeaderFollower": "leader-follower",
+             "Consensus": "consensus"}  # fmt: skip
+"""The formation laws' names in ``timeseries.nc`` (variable ``formation_law``)."""
 
 _COMPRESSION = {"zlib": True, "complevel": 4}
 """How the recorded channels are compressed in timeseries.nc (the other variables are not)."""
@@ -86,7 +96,12 @@ def _layout(result: BatchResult):
     ]
     data = []
     for name, (off, meaning, units) in result.channels.items():
-        dof = "dof_earth" if _FRAME[name] == _EARTH else "dof_body"
+        if name in _OWN_DOF:
+            dof, labels = _OWN_DOF[name]
+            if not any(c[0] == dof for c in coords):  # only where the channel is recorded
+                coords.append((dof, (dof,), np.array(labels, dtype=object), {}))
+        else:
+            dof = "dof_earth" if _FRAME[name] == _EARTH else "dof_body"
         data.append(
             (
                 name,
@@ -115,6 +130,11 @@ def _layout(result: BatchResult):
             {"long_name": "1 if the run diverged"},
         )
     )
+    if any(r.cooperative for r in result.runs):
+        # only then: the paper's file stays as it was, byte for byte
+        more, more_coords = _cooperation_layout(result.runs, n_v)
+        data += more
+        coords += more_coords
     attrs = {
         "title": "shoal formation-control simulation",
         "dt_s": result.options.dt,
@@ -122,6 +142,100 @@ def _layout(result: BatchResult):
         "integrator": "classical RK4, fixed step",
     }
     return attrs, data, coords
+
+
+def _topology(law) -> str:
+    """The name of a Consensus law's topology (:meth:`Graph.named`, default pins), or
+    "custom"; "" for the other laws."""
+    from shoal.guidance.graph import TOPOLOGIES, Graph
+
+    if type(law).__name__ != "Consensus":
+        return ""
+    g = law.graph
+    for name in TOPOLOGIES:
+        # the edges as sets: the same graph whatever order they were listed in
+        if set(Graph.named(name, g.n).edges) == set(g.edges):
+            return name
+    return "custom"
+
+
+def _cooperation_layout(runs, n_v: int) -> tuple[list, list]:
+    """The variables that say how each run's fleet cooperates, for the figures of
+    :mod:`shoal.report.network_figures`: the formation law and its graph, the network's
+    message rate and the avoidance's radii and obstacles (NaN or "" where a run has none).
+    """
+    from shoal.guidance.formation import VirtualLeader
+
+    n_r = len(runs)
+    slots = np.full((n_r, n_v, 3), np.nan)
+    pin = np.full((n_r, n_v), np.nan)
+    weight = np.full((n_r, n_v, n_v), np.nan)
+    law, topology, network = [], [], []
+    rate = np.full(n_r, np.nan)
+    radii = {k: np.full(n_r, np.nan) for k in ("safety", "detection", "collision")}
+    n_obs = max((len(r.avoidance.obstacles) for r in runs if r.avoidance), default=0)
+    obstacles = np.full((n_r, n_obs, 3), np.nan)
+    for k, run in enumerate(runs):
+        links = run.reference_links()
+        n = run.n_vessels
+        slots[k, :n] = links.slots
+        pin[k, :n] = links.pin
+        weight[k, :n, :n] = links.graph().adjacency()
+        form = run.formation or VirtualLeader()
+        law.append(LAW_NAMES[type(form).__name__])
+        topology.append(_topology(form))
+        if run.network is not None:
+            network.append(run.network.summary())
+            rate[k] = np.nan if run.network.rate is None else run.network.rate
+        else:
+            # the ideal links: every message at every step, at once, intact
+            network.append("every step, no delay, no loss" if form.communicates else "")
+        if run.avoidance is not None:
+            a = run.avoidance
+            radii["safety"][k] = a.safety_radius
+            radii["detection"][k] = a.detection_radius
+            radii["collision"][k] = a.collision
+            for j, o in enumerate(a.obstacles):
+                obstacles[k, j] = (o.x, o.y, o.radius)
+    text = {"dtype": object}
+    data = [
+        ("formation_law", ("scheme",), np.array(law, **text),
+         {"long_name": "formation law: virtual leader, leader-follower or consensus"}),
+        ("topology", ("scheme",), np.array(topology, **text),
+         {"long_name": "a consensus graph's named topology (chain, ring, star, complete) "
+                       "or custom"}),
+        ("slots", ("scheme", "vessel", "dof_earth"), slots,
+         {"long_name": "ideal formation slots eps_i in the virtual leader's frame",
+          "units": "m, m, rad"}),
+        ("pin", ("scheme", "vessel"), pin,
+         {"long_name": "b_i: weight of the vessel's link from the virtual leader (0: none)"}),
+        ("link_weight", ("scheme", "vessel", "sender"), weight,
+         {"long_name": "a_ij: weight with which vessel i hears sender j (0: no link)"}),
+        ("network", ("scheme",), np.array(network, **text),
+         {"long_name": "the links' rate, delay, loss and trigger"}),
+        ("message_rate", ("scheme",), rate,
+         {"long_name": "messages per second each vessel sends (NaN: every step)",
+          "units": "Hz"}),
+        ("safety_radius", ("scheme",), radii["safety"],
+         {"long_name": "collision avoidance's safety radius r (NaN: no avoidance)",
+          "units": "m"}),
+        ("detection_radius", ("scheme",), radii["detection"],
+         {"long_name": "collision avoidance's detection radius R", "units": "m"}),
+        ("collision_distance", ("scheme",), radii["collision"],
+         {"long_name": "distance below which it counts as a collision", "units": "m"}),
+    ]  # fmt: skip
+    coords = [("sender", ("sender",), np.arange(1, n_v + 1), {})]
+    if n_obs:
+        data.append(
+            ("obstacles", ("scheme", "obstacle", "dof_obstacle"), obstacles,
+             {"long_name": "static circular obstacles: centre x, y (earth frame) and radius",
+              "units": "m, m, m"})
+        )  # fmt: skip
+        coords.append(("obstacle", ("obstacle",), np.arange(1, n_obs + 1), {}))
+        coords.append(
+            ("dof_obstacle", ("dof_obstacle",), np.array(("x", "y", "radius"), dtype=object), {})
+        )
+    return data, coords
 
 
 def to_dataset(result: BatchResult) -> xr.Dataset:
@@ -134,7 +248,14 @@ def to_dataset(result: BatchResult) -> xr.Dataset:
     import xarray as xr
 
     attrs, data, coords = _layout(result)
-    as_list = {"scheme", "dof_earth", "dof_body"}  # text coordinates, given as lists
+    # text coordinates, given as lists
+    as_list = {
+        "scheme",
+        "dof_earth",
+        "dof_body",
+        "dof_obstacle",
+        *(d for d, _ in _OWN_DOF.values()),
+    }
     ds = xr.Dataset(
         {name: (dims, values, a) for name, dims, values, a in data},
         coords={
@@ -182,7 +303,7 @@ def _write_netcdf(path, attrs: dict, sizes: dict, variables: list) -> None:
         for name, dims, values, a in variables:
             values = np.asarray(values)
             text = values.dtype == object
-            compress = name in CHANNELS or name in WORLD_CHANNELS
+            compress = name in CHANNELS or name in WORLD_CHANNELS or name in NETWORK_CHANNELS
             var = nc.createVariable(
                 name,
                 str if text else values.dtype,
