@@ -118,6 +118,14 @@ def _synthetic(runs) -> _Batch:
     )
 
 
+def _virtual_leader_only() -> BatchResult:
+    """The paper's law alone, as the engine records it: the 27 channels, no totals."""
+    result = _synthetic(_runs(None)[1:])
+    plain = {f.name: getattr(result, f.name) for f in dataclasses.fields(BatchResult)}
+    plain["records"] = result.records[..., :N_CHANNELS]
+    return BatchResult(**plain)
+
+
 OBSTACLE = Obstacle(20.0, 58.5, 1.5)  # 2 m beside vessel 3 on the first leg (y = 55)
 AVOID = Avoidance(1.0, 3.0, 5.0, obstacles=(OBSTACLE,))
 
@@ -213,11 +221,12 @@ def test_the_least_distance_shades_the_time_below_the_safety_radius(tmp_path):
     res = load_results(write_results(result, tmp_path / "r"))
     import matplotlib.pyplot as plt
 
-    figs = list(make_figures(res))
-    for f in figs:
-        if f.stem != "fig21_least_distance":
+    fo = None
+    for f in make_figures(res):  # one open at a time, but the one looked at
+        if f.stem == "fig21_least_distance":
+            fo = f
+        else:
             plt.close(f.figure)
-    fo = next(f for f in figs if f.stem == "fig21_least_distance")
     ax = fo.figure.axes[0]
     (shade,) = [p for p in ax.patches if p.get_gid() == "below safety"]
     # the shaded band's extent in time is the squeeze's (data x, axes y)
@@ -238,12 +247,7 @@ def test_obstacles_are_drawn_on_the_trajectory_figures(figures):
 
 
 def test_no_cooperation_figure_for_the_paper_scenario(tmp_path):
-    runs = _runs(None)[1:]  # the virtual leader alone
-    result = _synthetic(runs)
-    result = BatchResult(**{f.name: getattr(result, f.name) for f in
-                            dataclasses.fields(BatchResult)})  # fmt: skip
-    result.records = result.records[..., :N_CHANNELS]
-    res = load_results(write_results(result, tmp_path / "paper"))
+    res = load_results(write_results(_virtual_leader_only(), tmp_path / "paper"))
     stems = set()
     for fo in make_figures(res):
         stems.add(fo.stem)
@@ -305,3 +309,19 @@ def test_timeseries_holds_the_network_channels_and_graph(coop):
         res.dataset["obstacles"].sel(scheme="ring").values, [[20.0, 58.5, 1.5]]
     )
     assert np.isnan(res.dataset["safety_radius"].sel(scheme="paper").item())
+
+
+def test_the_report_shows_the_network_totals_only_for_cooperative_runs(coop, tmp_path):
+    from shoal.report.html import build_report
+
+    _, res = coop
+    page = build_report(res, dpi=40)
+    for head in ("messages sent", "messages lost", "time below safety radius (s)", "collisions"):
+        assert f"<th>{head}</th>" in page
+    # 3 vessels x 400 broadcasts; 3 x 80 of 3 x 800 deliveries lost
+    assert "messages: 1200 sent, 240 lost (10.0% of the deliveries); collisions: 0" in page
+    for stem in ("fig19_communication_graph", "fig20_messages", "fig21_least_distance"):
+        assert f'id="{stem}"' in page
+    paper = load_results(write_results(_virtual_leader_only(), tmp_path / "paper"))
+    page = build_report(paper, dpi=40)
+    assert "messages sent" not in page and "collisions" not in page

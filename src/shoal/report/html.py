@@ -368,6 +368,36 @@ def _table3_html(t3, ref: dict) -> str:
     return _table(header, rows, "table3", raw=True)
 
 
+_NETWORK_COLUMNS = [
+    ("messages_sent", "messages sent", 6),
+    ("messages_lost", "messages lost", 6),
+    ("max_message_age", "oldest message used (s)", 3),
+    ("min_obstacle_clearance", "least obstacle clearance (m)", 3),
+    ("time_below_safety", "time below safety radius (s)", 3),
+    ("collisions", "collisions", 6),
+]
+"""The network's and the avoidance's totals in the report's metrics table (only for results
+with a cooperative run): key, header, significant digits."""
+
+
+def _network_summary(mt) -> str:
+    """A summary item on the messages and collisions ('' without a cooperative run)."""
+    if "messages_sent" not in mt:
+        return ""
+    sent, lost = mt["messages_sent"].sum(), mt["messages_lost"].sum()
+    heard = lost + mt["messages_received"].sum()
+    share = f" ({100 * lost / heard:.1f}% of the deliveries)" if heard > 0 else ""
+    return (
+        f"<li>messages: {_e(_fmt(sent, 9))} sent, {_e(_fmt(lost, 9))} lost{_e(share)}; "
+        f"collisions: {_e(_fmt(mt['collisions'].sum(), 9))}</li>"
+    )
+
+
+def _is_number(v) -> bool:
+    number = isinstance(v, int | float | np.integer | np.floating)
+    return number and not isinstance(v, bool | np.bool_) and math.isfinite(v)
+
+
 def _metrics_html(mt) -> str:
     cols = [
         ("scheme", "scheme", None),
@@ -384,6 +414,8 @@ def _metrics_html(mt) -> str:
         ("est_mean_after", "mean est. error after transient", 3),
         ("lost", "lost", None),
     ]
+    if "messages_sent" in mt:  # only where some run cooperates (metrics_table)
+        cols += _NETWORK_COLUMNS
     rows = []
     for r in mt.to_dict(orient="records"):
         row = []
@@ -395,6 +427,9 @@ def _metrics_html(mt) -> str:
                 lost = str(v).lower() == "true"
                 text = f"at {_fmt(r.get('time_lost'))} s" if lost else "no"
                 row.append(("fail" if lost else "", _e(text)))
+            elif key == "collisions":
+                hit = _is_number(v) and v > 0
+                row.append(("fail" if hit else "num", _e(_fmt(v, digits))))
             elif digits is None:
                 row.append(("", _e(v)))
             else:
@@ -478,7 +513,9 @@ def build_report(results: Results, scheme: str | None = None, dpi: int = 100) ->
         f"<li>vessels: {len(scen.get('vessels', []))}; time span {_e(_fmt(opts.get('t_end')))} s, "
         f"RK4 step {_e(_fmt(opts.get('dt')))} s</li>",
         f"<li>claims of the paper checked: {n_pass} pass, {n_fail} fail</li>" if checks else "",
-        f"<li>lost vessels: {len(lost)}</li></ul>",
+        f"<li>lost vessels: {len(lost)}</li>",
+        _network_summary(mt),
+        "</ul>",
     ]
     if div:
         parts.append(
