@@ -17,7 +17,6 @@ from matplotlib.patches import Circle, FancyArrowPatch
 
 import shoal
 from shoal.engine.options import (
-    CHANNELS,
     N_CHANNELS,
     N_CHANNELS_NETWORK,
     N_METRICS,
@@ -39,19 +38,6 @@ RECORD = 0.5
 RATE = 10.0
 
 
-@dataclasses.dataclass
-class _Batch(BatchResult):
-    """A BatchResult as the network engine makes it: the network channels after the 27
-    and the totals (``network``)."""
-
-    network: np.ndarray | None = None
-
-    @property
-    def channels(self):
-        extra = {k: (N_CHANNELS + o, m, u) for k, (o, m, u) in NETWORK_CHANNELS.items()}
-        return {**CHANNELS, **extra}
-
-
 def _runs(avoidance: Avoidance | None):
     base = shoal.paper_scenario().runs()[0]
     coop = dataclasses.replace(
@@ -64,11 +50,11 @@ def _runs(avoidance: Avoidance | None):
     return [coop, dataclasses.replace(base, label="paper")]
 
 
-def _synthetic(runs) -> _Batch:
+def _synthetic(runs, t_end: float = T_END) -> BatchResult:
     """Records of runs[0]'s cooperation: vessels on their slots along the paper's path
     with a decaying error, messages at RATE with every tenth lost, distances computed from
     the poses; runs[1] (the virtual leader) has NaN network channels."""
-    opts = SimulationOptions(dt=0.01, t_end=T_END, record_interval=RECORD)
+    opts = SimulationOptions(dt=0.01, t_end=t_end, record_interval=RECORD)
     t = np.arange(opts.n_records) * RECORD
     n_r, n_v = len(runs), runs[0].n_vessels
     rec = np.full((n_r, t.size, n_v, N_CHANNELS + N_CHANNELS_NETWORK), np.nan)
@@ -105,7 +91,7 @@ def _synthetic(runs) -> _Batch:
         [sent[-1], heard[-1] - lost[-1], lost[-1], edge.min(axis=0), 0 * sent[-1],
          0 * sent[-1], 0.2 + 0 * sent[-1]], -1,
     )  # fmt: skip
-    return _Batch(
+    return BatchResult(
         runs=list(runs),
         options=opts,
         time=t,
@@ -325,3 +311,30 @@ def test_the_report_shows_the_network_totals_only_for_cooperative_runs(coop, tmp
     paper = load_results(write_results(_virtual_leader_only(), tmp_path / "paper"))
     page = build_report(paper, dpi=40)
     assert "messages sent" not in page and "collisions" not in page
+
+
+def test_the_formation_as_sailed_is_in_the_leaders_frame(tmp_path):
+    # to 150 s: the leader is turning (heading -1.22 rad), so a wrong rotation shows
+    import matplotlib.pyplot as plt
+
+    result = _synthetic(_runs(None), t_end=150.0)
+    res = load_results(write_results(result, tmp_path / "turn"))
+    fo = None
+    for f in make_figures(res):
+        if f.stem == "fig19_communication_graph":
+            fo = f
+        else:
+            plt.close(f.figure)
+    ax = fo.figure.axes[1]
+    lead, _, _ = result.runs[0].path.evaluate(result.time)
+    eta = result.records[0, :, :, 0:2]
+    c, s = np.cos(lead[-1, 2]), np.sin(lead[-1, 2])
+    assert abs(lead[-1, 2] + 1.22) < 0.01
+    for v in range(3):
+        d = eta[-1, v] - lead[-1, :2]  # earth frame, from the leader
+        forward, starboard = c * d[0] + s * d[1], -s * d[0] + c * d[1]
+        (end,) = [ln for ln in ax.lines if ln.get_gid() == f"end {v + 1}"]
+        np.testing.assert_allclose(
+            [end.get_xdata()[0], end.get_ydata()[0]], [starboard, forward], atol=1e-9
+        )
+    plt.close(fo.figure)

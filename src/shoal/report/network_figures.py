@@ -258,24 +258,36 @@ def _leader_frame(results: Results, scheme: str, slots: np.ndarray) -> np.ndarra
 
 def _draw_sailed(ax, results: Results, scheme: str, g: dict) -> None:
     """The formation as sailed: the slots (hollow) and each vessel's track in the leader's
-    frame over the last quarter of the run, its last position filled."""
+    frame over the last quarter of the run, its last position filled. The panel shows the
+    formation's neighbourhood; a vessel that ended outside it is named in a box with its
+    distance from its slot (else one runaway vessel would shrink the formation to a dot)."""
     t = results.dataset.time.values
     slots = g["slots"]
     rel = _leader_frame(results, scheme, slots)
     tail = t >= t[0] + 0.75 * (t[-1] - t[0])
+    lo = slots[:, 1::-1].min(axis=0)  # (starboard y, forward x)
+    hi = slots[:, 1::-1].max(axis=0)
+    reach = max(0.75 * float(np.max(hi - lo)), 5.0)
+    lo, hi = lo - reach, hi + reach
+    away = []
     for i in range(len(slots)):
         c = _colour(i)
         ax.plot(slots[i, 1], slots[i, 0], "o", ms=13, mfc="none", mec=c, mew=1.5)
-        ax.plot(rel[tail, i, 1], rel[tail, i, 0], color=c, lw=0.9)
-        ax.plot(rel[-1, i, 1], rel[-1, i, 0], "o", ms=5, color=c)
+        ax.plot(rel[tail, i, 1], rel[tail, i, 0], color=c, lw=0.9, gid=f"sailed {i + 1}")
+        end = rel[-1, i, ::-1]
+        ax.plot(*end, "o", ms=5, color=c, gid=f"end {i + 1}")
         ax.annotate(str(i + 1), (slots[i, 1], slots[i, 0]), xytext=(8, 6),
                     textcoords="offset points", fontsize=8, color=c)  # fmt: skip
-    every = np.concatenate([slots[:, 1::-1], rel[tail].reshape(-1, 2)[:, ::-1]])
-    every = every[np.isfinite(every).all(axis=1)]
-    lo, hi = every.min(axis=0), every.max(axis=0)
-    pad = 0.15 * max(float(np.max(hi - lo)), 1.0)
-    ax.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+        if not (np.all(end >= lo) and np.all(end <= hi)):
+            off = float(np.hypot(*(rel[-1, i] - slots[i, :2])))
+            away.append(f"vessel {i + 1}: {off:.3g} m from its slot" if np.isfinite(off)
+                        else f"vessel {i + 1}: not finite")  # fmt: skip
+    if away:
+        ax.text(0.02, 0.02, "outside the panel at the end:\n" + "\n".join(away),
+                transform=ax.transAxes, ha="left", va="bottom", fontsize=7.5, color="#b22222",
+                bbox=_BOX)  # fmt: skip
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("starboard y_L (m)")
     ax.set_ylabel("forward x_L (m)")
@@ -460,14 +472,13 @@ def _fig_distance(results: Results, schemes: list[str]) -> FigureOut:
         safety = _radius(results, "safety_radius", s)
         collision = _radius(results, "collision_distance", s)
         big = _radius(results, "detection_radius", s)
-        parts = [(0, "nearest vessel", "distance to the nearest vessel (m)")]
-        if cols == 2:
-            parts.append((1, "nearest obstacle edge", "clearance to the nearest obstacle (m)"))
+        spacing = _least_spacing(graph_of(results, s)["slots"])
+        parts = [(0, "nearest vessel")] + ([(1, "nearest obstacle edge")] if cols == 2 else [])
         near = np.fmin.reduce(
-            [np.nanmin(clear[:, :, k], axis=1) for k, _, _ in parts]
+            [np.nanmin(clear[:, :, k], axis=1) for k, _ in parts]
         )  # the fleet's least distance to anything, per record
         below = np.isfinite(safety) & (near < safety)
-        for c, (k, what, _) in enumerate(parts):
+        for c, (k, what) in enumerate(parts):
             ax = axes[r, c]
             y = np.where(np.isfinite(clear[:, :, k]), clear[:, :, k], np.nan)
             if k == 1 and s not in with_obstacles:
@@ -485,16 +496,14 @@ def _fig_distance(results: Results, schemes: list[str]) -> FigureOut:
                     h = ax.axvspan(t[k0], t[min(k1, t.size - 1)], gid="below safety", **_SHADE)
                     handles.setdefault("below the safety radius", h)
             else:
-                spacing = _least_spacing(graph_of(results, s)["slots"])
                 handles.setdefault(
                     "least spacing of the slots",
                     ax.axhline(spacing, color="0.4", ls=":", lw=1.0),
                 )
-            # the interesting part is near the safety radius: cut the axis above
-            # the detection radius (or the slots' spacing) and the least values
+            # the interesting part is near the safety radius: cut the axis above the
+            # detection radius, the slots' spacing (what the formation keeps) and the least
             least = float(np.nanmin(y)) if np.isfinite(y).any() else 1.0
-            ref = big if np.isfinite(big) else 2.0 * _least_spacing(graph_of(results, s)["slots"])
-            top = max(3.0 * least, 2.0 * ref if np.isfinite(ref) else 0.0, 1.0)
+            top = np.nanmax([3.0 * least, 2.0 * big, 1.3 * spacing, 1.0])
             peak = float(np.nanmax(y)) if np.isfinite(y).any() else top
             ax.set_ylim(0, min(1.05 * peak, top))
             ax.grid(alpha=0.3)
@@ -502,10 +511,8 @@ def _fig_distance(results: Results, schemes: list[str]) -> FigureOut:
             ax.text(0.99, 0.96, _distance_text(t, y, below, safety), transform=ax.transAxes,
                     ha="right", va="top", fontsize=7.5,
                     bbox=_BOX)  # fmt: skip
-    for c, (_, _, head) in enumerate(
-        [(0, "", "distance to the nearest vessel (m)")]
-        + ([(1, "", "clearance to the nearest obstacle's edge (m)")] if cols == 2 else [])
-    ):
+    heads = ["distance to the nearest vessel (m)", "clearance to the nearest obstacle's edge (m)"]
+    for c, head in enumerate(heads[:cols]):
         axes[0, c].set_title(head, fontsize=10)
         axes[-1, c].set_xlabel("time (s)")
     _top_legend(fig, axes[0, 0], list(handles.values()), list(handles))
