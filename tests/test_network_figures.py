@@ -17,6 +17,7 @@ from matplotlib.patches import Circle, FancyArrowPatch
 
 import shoal
 from shoal.engine.options import (
+    CHANNELS,
     N_CHANNELS,
     N_CHANNELS_NETWORK,
     N_METRICS,
@@ -265,7 +266,6 @@ def test_network_columns_only_with_a_cooperative_run(coop):
     ring = [r for r in rows if r["scheme"] == "ring"]
     paper = [r for r in rows if r["scheme"] == "paper"]
     assert [r["messages_sent"] for r in ring] == [int(RATE * T_END)] * 3
-    assert all(isinstance(r["collisions"], int) for r in ring)
     assert all(math.isnan(r["messages_sent"]) for r in paper)
     assert list(res.metrics["messages_lost"][:3]) == [80, 80, 80]
     alone = BatchResult(**{f.name: getattr(result, f.name) for f in
@@ -338,3 +338,20 @@ def test_the_formation_as_sailed_is_in_the_leaders_frame(tmp_path):
             [end.get_xdata()[0], end.get_ydata()[0]], [starboard, forward], atol=1e-9
         )
     plt.close(fo.figure)
+
+
+def test_the_files_of_a_cooperative_run_are_what_xarray_and_pandas_write(coop, tmp_path):
+    # write_results writes without xarray and pandas, the same bytes (tests/test_run_speed.py
+    # for the paper); here with the network's channels, text variables and NaN totals
+    import pandas as pd
+
+    from shoal.report import results as rs
+
+    result, _ = coop
+    rs.write_netcdf(result, tmp_path / "a.nc")
+    enc = {n: {"zlib": True, "complevel": 4} for n in [*CHANNELS, *NETWORK_CHANNELS]}
+    to_dataset(result).to_netcdf(tmp_path / "b.nc", engine="netcdf4", encoding=enc)
+    assert (tmp_path / "a.nc").read_bytes() == (tmp_path / "b.nc").read_bytes()
+    rs.write_csv(tmp_path / "a.csv", metrics_records(result))
+    pd.DataFrame(metrics_records(result)).to_csv(tmp_path / "b.csv", index=False)
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()

@@ -218,18 +218,15 @@ def metrics_records(result: BatchResult) -> list[dict]:
     return rows
 
 
-_COUNTS = ("messages_sent", "messages_received", "messages_lost", "collisions")
-"""The totals that are counts: written as whole numbers."""
-
-
 def _network_row(totals: np.ndarray | None, i: int, v: int) -> dict:
-    """The network's and avoidance's totals of run i, vessel v (NaN where not recorded)."""
-    row = {}
-    for k, name in enumerate(NETWORK_METRIC_FIELDS):
-        x = float(totals[i, v, k]) if totals is not None else np.nan
-        # counts as integers (metrics.csv: 120, not 120.0); NaN stays NaN
-        row[name] = int(x) if name in _COUNTS and np.isfinite(x) else x
-    return row
+    """The network's and avoidance's totals of run i, vessel v (NaN where not recorded).
+
+    Floats, the counts too: a column of counts with NaN for the runs without a network is
+    a float column in pandas, and :func:`shoal.report.results.write_csv` writes what
+    pandas' ``to_csv`` writes (120.0)."""
+    if totals is None:
+        return {name: np.nan for name in NETWORK_METRIC_FIELDS}
+    return {name: float(totals[i, v, k]) for k, name in enumerate(NETWORK_METRIC_FIELDS)}
 
 
 PAPER_TABLE3: dict[tuple[str, str], tuple[float, float, float, float]] = {
