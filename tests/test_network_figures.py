@@ -355,3 +355,15 @@ def test_the_files_of_a_cooperative_run_are_what_xarray_and_pandas_write(coop, t
     rs.write_csv(tmp_path / "a.csv", metrics_records(result))
     pd.DataFrame(metrics_records(result)).to_csv(tmp_path / "b.csv", index=False)
     assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+
+
+def test_avoidance_alone_draws_distances_but_no_graph_or_messages(tmp_path):
+    # the virtual leader's law with avoidance: cooperative, but no vessel hears another;
+    # even with broadcasts counted in the records, nothing to draw of the network
+    base = shoal.paper_scenario().runs()[0]
+    run = dataclasses.replace(base, label="VL avoid", avoidance=AVOID)
+    result = _synthetic([run, dataclasses.replace(base, label="paper")])
+    assert result.records[0, -1, 0, N_CHANNELS + 6] > 0
+    stems = _stems(load_results(write_results(result, tmp_path / "vl")))
+    assert "fig21_least_distance" in stems
+    assert not stems & {"fig19_communication_graph", "fig20_messages"}

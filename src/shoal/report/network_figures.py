@@ -122,16 +122,18 @@ def _law_text(g: dict) -> str:
 
 
 def communicating(results: Results) -> list[str]:
-    """The schemes that did not diverge and whose vessels sent messages."""
+    """The schemes that did not diverge, whose law links vessels to vessels (a_ij > 0:
+    not the virtual leader's, whose messages no one uses) and whose vessels sent messages."""
     from shoal.report.figures import _ok_schemes
 
     ds = results.dataset
-    if "messages" not in ds:
+    if "messages" not in ds or "link_weight" not in ds:
         return []
     out = []
     for s in _ok_schemes(results):
         sent = np.asarray(ds["messages"].sel(scheme=s).values)[..., 0]
-        if np.nanmax(sent, initial=0.0) > 0:
+        links = np.asarray(ds["link_weight"].sel(scheme=s).values)
+        if np.nanmax(links, initial=0.0) > 0 and np.nanmax(sent, initial=0.0) > 0:
             out.append(s)
     return out
 
