@@ -111,9 +111,12 @@ def _law_text(g: dict) -> str:
     n = len(g["pin"])
     pins = [str(i + 1) for i, b in enumerate(g["pin"]) if b > 0]
     pinned = f"vessel{'s' * (len(pins) > 1)} {', '.join(pins)} pinned" if pins else "none pinned"
+    if len(pins) == n > 1:
+        pinned = "every vessel pinned"
     if g["law"] == "consensus":
         topo = g["topology"]
-        where = f"a custom graph of {n}" if topo in ("", "custom") else f"a {topo} of {n}"
+        where = {"": "a custom graph", "custom": "a custom graph", "complete": "a complete graph"}
+        where = f"{where.get(topo, f'a {topo}')} of {n}"
         return f"consensus on {where}, {pinned}"
     if g["law"] == "leader-follower":
         follows = [f"{i + 1} follows {j + 1}" for j, i, _ in _edges(g) if j >= 0]  # one leader each
@@ -193,12 +196,14 @@ def _draw_graph(ax, g: dict) -> int:
     span = max(float(np.ptp(slots[:, 0])), float(np.ptp(slots[:, 1])), 1.0)
     node = 0.07 * span  # node radius (m of the plot)
     arrows = 0
+    thin = 0.6 if len(edges) > 12 else 1.0  # a dense graph (complete) in thinner lines
     reach = list(pts.values())  # what the limits must hold: nodes and the arcs' bows
     for j, i, w in edges:
         leader = j < 0
         # curved, so that the links j -> i and i -> j of a pair stay apart; more where
         # another vessel sits on the straight line (a column, a ring in a row)
-        bend = 0.0 if leader else (0.4 if _blocked(pts, j, i, 1.6 * node) else 0.18)
+        blocked = _blocked(pts, j, i, 1.6 * node)
+        bend = (0.25 if blocked else 0.0) if leader else (0.4 if blocked else 0.18)
         a, b = np.asarray(pts[j]), np.asarray(pts[i])
         d = b - a
         # a quadratic Bezier curve as matplotlib's arc3 makes it, the control point off
@@ -212,7 +217,8 @@ def _draw_graph(ax, g: dict) -> int:
             path=MplPath(np.array([start, c, end]), codes),
             arrowstyle="-|>,head_length=0.7,head_width=0.35",
             mutation_scale=12.0,
-            lw=0.8 + 1.8 * w / wmax,
+            lw=thin * (0.8 + 1.8 * w / wmax),
+            alpha=0.75 if thin < 1 else 1.0,
             ls=(0, (4, 3)) if leader else "-",
             color=_LEADER_COLOUR if leader else "#3b6ea5",
             zorder=2,
