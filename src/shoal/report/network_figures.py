@@ -513,7 +513,8 @@ def _fig_distance(results: Results, schemes: list[str]) -> FigureOut:
             least = float(np.nanmin(y)) if np.isfinite(y).any() else 1.0
             top = np.nanmax([3.0 * least, 2.0 * big, 1.3 * spacing, 1.0])
             peak = float(np.nanmax(y)) if np.isfinite(y).any() else top
-            ax.set_ylim(0, min(1.05 * peak, top))
+            # below 0: inside an obstacle (a distance to a vessel never is)
+            ax.set_ylim(min(0.0, 1.1 * least), min(1.05 * peak, top))
             ax.grid(alpha=0.3)
             ax.set_ylabel(mathtext_safe(f"{s}\n{what} (m)"), fontsize=9)
             ax.text(0.99, 0.96, _distance_text(t, y, below, safety), transform=ax.transAxes,
