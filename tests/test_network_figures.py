@@ -367,3 +367,34 @@ def test_avoidance_alone_draws_distances_but_no_graph_or_messages(tmp_path):
     stems = _stems(load_results(write_results(result, tmp_path / "vl")))
     assert "fig21_least_distance" in stems
     assert not stems & {"fig19_communication_graph", "fig20_messages"}
+
+
+def test_a_real_cooperative_run_gets_its_figures_and_columns(tmp_path):
+    # the engine's records, not synthetic ones: the contract between engine and report
+    import matplotlib.pyplot as plt
+
+    run = _runs(AVOID)[0]
+    result = shoal.simulate([run], SimulationOptions(t_end=20.0, record_interval=0.1))
+    assert result.network is not None and "clearance" in result.channels
+    res = load_results(write_results(result, tmp_path / "real", shoal.paper_scenario()))
+    figs = {}
+    for fo in make_figures(res):
+        if fo.stem.startswith(("fig19", "fig20", "fig21")):
+            figs[fo.stem] = fo
+        else:
+            plt.close(fo.figure)
+    assert set(figs) == {"fig19_communication_graph", "fig20_messages", "fig21_least_distance"}
+    ax = figs["fig21_least_distance"].figure.axes[0]
+    clear = result.channel("clearance")[0]
+    for v in range(3):
+        (line,) = [ln for ln in ax.lines if ln.get_gid() == f"ring:{v + 1}:nearest vessel"]
+        np.testing.assert_array_equal(line.get_ydata(), clear[:, v, 0])
+    ax = figs["fig20_messages"].figure.axes[0]
+    sent = result.channel("messages")[0, :, :, 0]
+    (line,) = [ln for ln in ax.lines if ln.get_gid() == "ring:1:sent"]
+    np.testing.assert_array_equal(line.get_ydata(), sent[:, 0])
+    # the table's totals are the engine's
+    want = result.network[0, :, NETWORK_METRIC_FIELDS.index("messages_sent")]
+    np.testing.assert_array_equal(res.metrics["messages_sent"], want)
+    for fo in figs.values():
+        plt.close(fo.figure)
