@@ -1,4 +1,7 @@
-"""Virtual-leader formation: desired pose of each follower (Fu et al. 2021, Eq. 4, 13-14).
+"""Formation: the desired pose of each follower behind the virtual leader (Fu et al. 2021,
+Eq. 4, 13-14), and the formation laws that say where each vessel's reference comes from
+(:class:`VirtualLeader`, :class:`LeaderFollower`, :class:`Consensus`, resolved to one
+mechanism, :class:`ReferenceLinks`).
 
 Each follower i keeps an offset eps_i = [x_eps, y_eps, psi_eps] (m, m, rad) in
 the leader's frame::
@@ -144,6 +147,10 @@ class VirtualLeader:
     def communicates(self) -> bool:
         return False
 
+    def summary(self, numbering: int = 0) -> str:
+        """The law in words (for the command line)."""
+        return "virtual leader: every vessel in its slot behind it, no messages"
+
 
 @dataclass(frozen=True)
 class Follower:
@@ -205,6 +212,16 @@ class LeaderFollower:
     def communicates(self) -> bool:
         return bool(self.followers)
 
+    def summary(self, numbering: int = 0) -> str:
+        """The law in words, vessels numbered from ``numbering`` (1 in the scenario file's
+        words): "leader-follower, 2 follows 1 at 4 m, -135 deg"."""
+        parts = [
+            f"{f.vessel + numbering} follows {f.leader + numbering} at {f.distance:.4g} m, "
+            f"{math.degrees(f.bearing):.4g} deg"
+            for f in self.followers
+        ]
+        return "leader-follower, " + ("; ".join(parts) if parts else "no followers")
+
     def links(self, offsets) -> ReferenceLinks:
         eps = np.asarray(offsets, dtype=float)
         n = len(eps)
@@ -234,18 +251,66 @@ class LeaderFollower:
         return ReferenceLinks(pin, senders, slots)
 
 
+SHARES = ("state", "reference")
+"""What a consensus message carries (:class:`Consensus`)."""
+
+
 @dataclass(frozen=True)
 class Consensus:
     """Consensus over a directed communication graph rooted at the leader: vessel i fuses
     the references implied by the leader (if pinned) and by each neighbour it hears, with
     the offsets delta_ij taken from the absolute geometry (the slots eps): at consensus
-    every vessel is in its slot. See :class:`shoal.guidance.graph.Graph`."""
+    every vessel is in its slot. See :class:`shoal.guidance.graph.Graph`.
+
+    Attributes:
+        graph: the communication graph.
+        share: what a message carries: ``"state"`` (the default), the sender's measured
+            pose and velocity (with its reference acceleration as feed-forward), so that the
+            vessels keep their places relative to where their neighbours are (formation
+            keeping; the tracking dynamics are inside the consensus loop, which can make
+            it string-unstable); or ``"reference"``, the sender's own fused reference and
+            its derivatives, so that the fleet estimates the leader's trajectory over the
+            network (a distributed observer of the leader; delays and losses only make the
+            estimate late, the vessels do not react to each other's errors).
+    """
 
     graph: object  # shoal.guidance.graph.Graph
+    share: str = "state"
+
+    def __post_init__(self) -> None:
+        if self.share not in SHARES:
+            raise ValueError(
+                f"Consensus.share must be one of {', '.join(SHARES)}, got {self.share!r}"
+            )
 
     @property
     def communicates(self) -> bool:
         return bool(self.graph.adjacency().any())
+
+    def summary(self, numbering: int = 0) -> str:
+        """The law in words, vessels numbered from ``numbering`` (1 in the scenario file's
+        words): "consensus on a ring of 6, vessel 1 pinned, lambda2 0.109" (a named
+        topology is recognised from its edges; lambda2: :meth:`Graph.lambda2`)."""
+        from shoal.guidance.graph import TOPOLOGIES, Graph
+
+        g = self.graph
+        pins = [i for i in range(g.n) if g.pin(i) > 0]
+        edges = set(g.edges)
+        name = next((t for t in TOPOLOGIES if set(Graph.named(t, g.n, pins).edges) == edges),
+                    None)  # fmt: skip
+        if name is not None:
+            text = f"consensus on a {name}{' graph' * (name == 'complete')} of {g.n}"
+        else:
+            links = sum(1 for j, _, _ in g.edges if j >= 0)
+            weighted = any(w != 1.0 for _, _, w in g.edges)
+            text = (f"consensus over {links} link{'s' * (links != 1)}"
+                    f"{' (weighted)' if weighted else ''} among {g.n} vessels")  # fmt: skip
+        if len(pins) == g.n and g.n > 1:
+            text += ", every vessel pinned"
+        else:
+            names = ", ".join(str(i + numbering) for i in pins)
+            text += f", vessel{'s' * (len(pins) != 1)} {names} pinned"
+        return text + f", lambda2 {g.lambda2():.3g}"
 
     def links(self, offsets) -> ReferenceLinks:
         eps = np.asarray(offsets, dtype=float)

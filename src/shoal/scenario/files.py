@@ -53,7 +53,9 @@ default filled in)::
     eta0 = [-10, 46, "1 deg"]          # initial [x, y, psi]
     offset = [0, 0, 0]                 # formation offset in the leader frame (or formation.offsets)
 
-    [formation]                        # offsets = [[x, y, psi], ...], min_separation (m)
+    [formation]                        # offsets = [[x, y, psi], ...], min_separation (m),
+                                       # law, topology/edges/pinned, followers; with
+    [network] [avoidance]              # shoal.scenario.cooperation's sections
     [eso]                              # gains ("bandwidth", "printed" or [l1, l2, l3]),
                                        # bandwidth (w0, rad/s), beta, delta
     [hgo]                              # gain (Y, 1/s)
@@ -122,6 +124,13 @@ from shoal.model.vessel import (
 )
 from shoal.scenario.bundled import find_scenario
 from shoal.scenario.conditions import resolve_conditions
+from shoal.scenario.cooperation import (
+    check_follower_offset,
+    check_runs,
+    followed,
+    follower_offsets,
+    resolve_cooperation,
+)
 from shoal.scenario.definition import BaselineReading, Scenario, Scheme, Vessel
 from shoal.scenario.schema import (
     _BOM,
@@ -457,6 +466,7 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
             f"expected one offset per vessel ({n}), got {len(offsets_list)}",
         )
     vessels, offsets, offset_fields = [], [], []
+    followers = followed(spec)
     nominal_cache: dict[str, VesselParameters | None] = {}
 
     def params(ref, field):
@@ -506,7 +516,9 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
             offset = offsets_list[i]
             offset_fields.append(f"formation.offsets.{i + 1}")
         else:
-            if offsets_list is None:
+            offset_fields.append(f"{at}.offset")
+            # a follower's offset is its slot behind its leader (follower_offsets, below)
+            if offsets_list is None and i not in followers:
                 problems.add(
                     f"{at}.offset",
                     "required field is missing (the formation offset [x, y, psi] in the leader "
@@ -544,7 +556,15 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
                 ),
             )
         )
-    known = [(o, f) for o, f in zip(offsets, offset_fields, strict=False) if o is not None]
+    for i, (at, slot) in follower_offsets(spec, offsets).items():
+        if slot is None:
+            continue  # its leaders are not resolved: their problems are reported
+        if offsets[i] is not None:
+            check_follower_offset(offsets[i], slot, offset_fields[i], at, problems)
+        else:
+            offset_fields[i] = at
+        offsets[i] = vessels[i]["offset"] = slot
+    known = [(o, f) for o, f in zip(offsets, offset_fields, strict=True) if o is not None]
     if len(known) == n:
         _check_spacing(
             [o for o, _ in known],
@@ -565,12 +585,15 @@ def _resolve(spec: ScenarioFile, source: str) -> Scenario:
     nominal = next((v["nominal"] for v in vessels if v["nominal"] is not None), None)
     built = _scheme_parts(spec, source, nominal, problems)
     conditions = resolve_conditions(spec, t_end, n_steps, problems)
+    cooperation = resolve_cooperation(spec, t_end, problems)
 
     if problems.items:
         raise ScenarioFileError(source, problems.items)
 
     # every value is checked by now; the dataclasses check again (see resolve)
-    return _build(spec, path, t_end, vessels, built, conditions)
+    scenario = _build(spec, path, t_end, vessels, built, conditions, cooperation)
+    check_runs(scenario, source)
+    return scenario
 
 
 def _scheme_parts(spec: ScenarioFile, source: str, nominal, problems: _Problems) -> dict:
@@ -667,6 +690,7 @@ def _build(
     vessels: list[dict],
     built: dict,
     conditions: Conditions | None = None,
+    cooperation: tuple = (None, None, None),
 ) -> Scenario:
     sim = spec.simulation
     options = SimulationOptions(
@@ -741,6 +765,9 @@ def _build(
         choices=choices,
         reference=reference_of(spec, spec.name),
         conditions=conditions,
+        formation=cooperation[0],
+        network=cooperation[1],
+        avoidance=cooperation[2],
     )
 
 
