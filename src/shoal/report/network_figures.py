@@ -72,6 +72,13 @@ def _colour(v: int) -> str:
     return _VESSEL_COLOURS[v % len(_VESSEL_COLOURS)]
 
 
+def _width(v: int, n: int) -> float:
+    """Line width of vessel v of n: the first widest, so that a line another covers shows
+    at its edges (the two vessels of the nearest pair have one distance; equal senders
+    send equal counts)."""
+    return 1.0 + 1.6 * (n - 1 - v) / max(n - 1, 1)
+
+
 def _n_vessels(results: Results, scheme: str) -> int:
     """The scheme's own vessels (runs with fewer vessels are padded with NaN)."""
     slots = np.asarray(results.dataset["slots"].sel(scheme=scheme).values)
@@ -392,7 +399,8 @@ def _fig_messages(results: Results, schemes: list[str]) -> FigureOut:
         for col, (k, what) in enumerate(((0, "sent"), (2, "lost on the way in"))):
             ax = axes[r, col]
             for v in range(n):
-                (h,) = ax.plot(t, m[:, v, k], color=_colour(v), lw=1.1, gid=f"{s}:{v + 1}:{what}")
+                (h,) = ax.plot(t, m[:, v, k], color=_colour(v), lw=_width(v, n),
+                               gid=f"{s}:{v + 1}:{what}")  # fmt: skip
                 handles.setdefault(v, h)
             ax.set_ylabel(mathtext_safe(f"{s}\nmessages {what.split()[0]}"), fontsize=9)
             ax.set_ylim(bottom=0)
@@ -494,7 +502,8 @@ def _fig_distance(results: Results, schemes: list[str]) -> FigureOut:
                 ax.set_yticks([])
                 continue
             for v in range(n):
-                (h,) = ax.plot(t, y[:, v], color=_colour(v), lw=1.0, gid=f"{s}:{v + 1}:{what}")
+                (h,) = ax.plot(t, y[:, v], color=_colour(v), lw=_width(v, n),
+                               gid=f"{s}:{v + 1}:{what}")  # fmt: skip
                 handles.setdefault(f"vessel {v + 1}", h)
             if np.isfinite(safety):
                 handles.setdefault("safety radius", ax.axhline(safety, **_SAFETY_STYLE))
