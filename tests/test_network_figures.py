@@ -398,3 +398,17 @@ def test_a_real_cooperative_run_gets_its_figures_and_columns(tmp_path):
     np.testing.assert_array_equal(res.metrics["messages_sent"], want)
     for fo in figs.values():
         plt.close(fo.figure)
+
+
+def test_with_conditions_the_network_channels_come_after_the_worlds(tmp_path):
+    from shoal.engine.options import N_CHANNELS_WORLD, WORLD_CHANNELS
+
+    result = _synthetic(_runs(AVOID))
+    n = N_CHANNELS_WORLD - N_CHANNELS
+    world = np.zeros(result.records.shape[:3] + (n,))
+    rec = result.records
+    result.records = np.concatenate([rec[..., :N_CHANNELS], world, rec[..., N_CHANNELS:]], -1)
+    ds = to_dataset(result)
+    assert set(WORLD_CHANNELS) <= set(ds) and set(NETWORK_CHANNELS) <= set(ds)
+    np.testing.assert_array_equal(ds["messages"].values, rec[..., N_CHANNELS + 6 : N_CHANNELS + 9])
+    assert "fig21_least_distance" in _stems(load_results(write_results(result, tmp_path / "w")))
