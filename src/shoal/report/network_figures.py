@@ -7,7 +7,7 @@ Fig. 19    the communication graph: each vessel at its ideal slot eps_i in the v
            quarter of the run (only for a formation law that sends messages)
 Fig. 20    the messages: each vessel's broadcasts sent and the messages lost on the links
            into it, cumulative over time, per scheme; the nominal and measured rates in a
-           box (only for runs that send messages)
+           box (only for runs whose vessels hear each other)
 Fig. 21    the least distances: each vessel's distance to its nearest neighbour and to the
            nearest obstacle's edge over time, per scheme, against the safety radius and the
            collision distance, the time below the safety radius shaded (with collision
@@ -37,6 +37,7 @@ from shoal.report.figures import (
     _VESSEL_COLOURS,
     FigureOut,
     _finish,
+    _ok_schemes,
     _top_legend,
     _var,
     plt,
@@ -134,8 +135,6 @@ def _law_text(g: dict) -> str:
 def communicating(results: Results) -> list[str]:
     """The schemes that did not diverge, whose law links vessels to vessels (a_ij > 0:
     not the virtual leader's, whose messages no one uses) and whose vessels sent messages."""
-    from shoal.report.figures import _ok_schemes
-
     ds = results.dataset
     if "messages" not in ds or "link_weight" not in ds:
         return []
@@ -433,8 +432,6 @@ def _radius(results: Results, name: str, scheme: str) -> float:
 def close_schemes(results: Results) -> list[str]:
     """The schemes of the least-distance figure: those with collision avoidance, and those
     without it whose vessels came closer than half the least spacing of their slots."""
-    from shoal.report.figures import _ok_schemes
-
     ds = results.dataset
     if "clearance" not in ds:
         return []
@@ -597,8 +594,6 @@ def draw_obstacles(ax, results: Results, scheme: str, label: bool = True) -> lis
 
 def network_figures(results: Results, main: str | None = None) -> list:
     """The builders of this module's figures for ``results`` (those its data allow)."""
-    from shoal.report.figures import _ok_schemes
-
     if not has_cooperation(results):
         return []
     ok = _ok_schemes(results)
