@@ -149,8 +149,9 @@ def _stems(res) -> set[str]:
 
 def test_the_cooperation_figures_are_made_for_a_cooperative_run(figures):
     assert {"fig19_communication_graph", "fig20_messages", "fig21_least_distance"} <= set(figures)
-    assert "Communication graph: consensus on a ring of 3, vessel 1 pinned" in (
-        figures["fig19_communication_graph"].title
+    lam = Graph.named("ring", 3).lambda2()  # of L + B: 2 - sqrt(3) = 0.268
+    assert figures["fig19_communication_graph"].title == (
+        f"Communication graph: consensus on a ring of 3, vessel 1 pinned, lambda2 {lam:.3g}"
     )
 
 

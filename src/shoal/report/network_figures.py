@@ -27,6 +27,7 @@ the cooperation's variables (``formation_law``, written by
 from __future__ import annotations
 
 import math
+import textwrap
 
 import numpy as np
 from matplotlib.lines import Line2D
@@ -93,10 +94,12 @@ def _scalar(results: Results, name: str, scheme: str):
 def graph_of(results: Results, scheme: str) -> dict:
     """One scheme's formation law as recorded: ``law`` and ``topology`` (text), ``slots``
     (n, 3: eps_i in the leader's frame, m, m, rad), ``pin`` (n: b_i) and ``weight``
-    (n, n: weight[i, j] = a_ij, vessel i hears vessel j)."""
+    (n, n: weight[i, j] = a_ij, vessel i hears vessel j); ``words``: the law's summary
+    ("" in results written before it was recorded)."""
     n = _n_vessels(results, scheme)
     ds = results.dataset
     return {
+        "words": str(_scalar(results, "formation", scheme)) if "formation" in ds else "",
         "law": str(_scalar(results, "formation_law", scheme)),
         "topology": str(_scalar(results, "topology", scheme)),
         "slots": np.asarray(ds["slots"].sel(scheme=scheme).values)[:n],
@@ -115,7 +118,10 @@ def _edges(g: dict) -> list[tuple[int, int, float]]:
 
 
 def _law_text(g: dict) -> str:
-    """The law in words: "consensus on a ring of 3", "leader-follower"."""
+    """The law in words: the law's own summary as recorded ("consensus on a ring of 3,
+    vessel 1 pinned, lambda2 0.382"), else made from the graph."""
+    if g.get("words"):
+        return g["words"]
     n = len(g["pin"])
     pins = [str(i + 1) for i, b in enumerate(g["pin"]) if b > 0]
     pinned = f"vessel{'s' * (len(pins) > 1)} {', '.join(pins)} pinned" if pins else "none pinned"
@@ -157,7 +163,7 @@ def _graph_groups(results: Results, schemes: list[str]) -> list[tuple[list[str],
         for names, h in groups:
             if all(
                 np.array_equal(g[k], h[k], equal_nan=True) for k in ("slots", "pin", "weight")
-            ) and (g["law"], g["topology"]) == (h["law"], h["topology"]):
+            ) and all(g[k] == h[k] for k in ("law", "topology", "words")):
                 names.append(s)
                 break
         else:
@@ -294,7 +300,7 @@ def _draw_sailed(ax, results: Results, scheme: str, g: dict) -> None:
                     textcoords="offset points", fontsize=8, color=c)  # fmt: skip
         if not (np.all(end >= lo) and np.all(end <= hi)):
             off = float(np.hypot(*(rel[-1, i] - slots[i, :2])))
-            away.append(f"vessel {i + 1}: {off:.3g} m from its slot" if np.isfinite(off)
+            away.append(f"vessel {i + 1}: {off:,.0f} m from its slot" if np.isfinite(off)
                         else f"vessel {i + 1}: not finite")  # fmt: skip
     if away:
         ax.text(0.02, 0.02, "outside the panel at the end:\n" + "\n".join(away),
@@ -317,10 +323,10 @@ def _fig_graph(results: Results, groups: list[tuple[list[str], dict]]) -> Figure
                              squeeze=False)  # fmt: skip
     for r, (names, g) in enumerate(groups):
         _draw_graph(axes[r, 0], g)
-        head = _law_text(g) + ": " if rows > 1 else ""
-        which = f"scheme{'s' * (len(names) > 1)} {', '.join(names)}"
-        axes[r, 0].set_title(mathtext_safe(f"{head}the graph of {which}"),
-                             fontsize=10)  # fmt: skip
+        which = f"the graph of scheme{'s' * (len(names) > 1)} {', '.join(names)}"
+        # the law's words on lines of their own (a panel is ~60 characters wide)
+        head = textwrap.wrap(_law_text(g), 60) if rows > 1 else []
+        axes[r, 0].set_title(mathtext_safe("\n".join([*head, which])), fontsize=9.5)
         _draw_sailed(axes[r, 1], results, names[0], g)
     handles = [
         Line2D([], [], color="#3b6ea5", lw=1.6, marker=">", label="message link j -> i"),
@@ -351,7 +357,7 @@ def _fig_graph(results: Results, groups: list[tuple[list[str], dict]]) -> Figure
     ]
     _top_legend(fig, axes[0, 0], handles, [h.get_label() for h in handles])
     first = groups[0][1]
-    title = f"Communication graph: {_law_text(first)}"
+    title = "\n".join(textwrap.wrap(f"Communication graph: {_law_text(first)}", 100))
     if rows > 1:
         title = f"Communication graphs of {rows} formation laws"
     _finish(fig, title)

@@ -145,16 +145,17 @@ def _layout(result: BatchResult):
 
 
 def _topology(law) -> str:
-    """The name of a Consensus law's topology (:meth:`Graph.named`, default pins), or
-    "custom"; "" for the other laws."""
+    """The name of a Consensus law's topology (:meth:`Graph.named` with the graph's pinned
+    vessels), or "custom"; "" for the other laws."""
     from shoal.guidance.graph import TOPOLOGIES, Graph
 
     if type(law).__name__ != "Consensus":
         return ""
     g = law.graph
+    pins = [i for i in range(g.n) if g.pin(i) > 0]
     for name in TOPOLOGIES:
         # the edges as sets: the same graph whatever order they were listed in
-        if set(Graph.named(name, g.n).edges) == set(g.edges):
+        if set(Graph.named(name, g.n, pins).edges) == set(g.edges):
             return name
     return "custom"
 
@@ -170,7 +171,7 @@ def _cooperation_layout(runs, n_v: int) -> tuple[list, list]:
     slots = np.full((n_r, n_v, 3), np.nan)
     pin = np.full((n_r, n_v), np.nan)
     weight = np.full((n_r, n_v, n_v), np.nan)
-    law, topology, network = [], [], []
+    law, topology, network, words = [], [], [], []
     rate = np.full(n_r, np.nan)
     radii = {k: np.full(n_r, np.nan) for k in ("safety", "detection", "collision")}
     n_obs = max((len(r.avoidance.obstacles) for r in runs if r.avoidance), default=0)
@@ -184,6 +185,10 @@ def _cooperation_layout(runs, n_v: int) -> tuple[list, list]:
         form = run.formation or VirtualLeader()
         law.append(LAW_NAMES[type(form).__name__])
         topology.append(_topology(form))
+        said = form.summary(numbering=1)  # the owner's words, vessels numbered from 1
+        if getattr(form, "share", "state") != "state":
+            said += f"; messages carry the sender's {form.share}"
+        words.append(said)
         if run.network is not None:
             network.append(run.network.summary())
             rate[k] = np.nan if run.network.rate is None else run.network.rate
@@ -204,6 +209,8 @@ def _cooperation_layout(runs, n_v: int) -> tuple[list, list]:
         ("topology", ("scheme",), np.array(topology, **text),
          {"long_name": "a consensus graph's named topology (chain, ring, star, complete) "
                        "or custom"}),
+        ("formation", ("scheme",), np.array(words, **text),
+         {"long_name": "the formation law in words, vessels numbered from 1"}),
         ("slots", ("scheme", "vessel", "dof_earth"), slots,
          {"long_name": "ideal formation slots eps_i in the virtual leader's frame",
           "units": "m, m, rad"}),
