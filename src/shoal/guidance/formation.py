@@ -155,7 +155,8 @@ class VirtualLeader:
 @dataclass(frozen=True)
 class Follower:
     """Vessel ``vessel`` keeps distance ``distance`` (m) at bearing ``bearing`` (rad, from
-    the leader's heading, positive to port) from vessel ``leader``, on the leader's
+    the leader's heading, positive to starboard like psi: the body y axis points to
+    starboard) from vessel ``leader``, on the leader's
     heading: the l-psi law (Desai, Ostrowski, Kumar 1998; AFCS leaderFollower.m)::
 
         p_r = p_L + l R(psi_L) [cos(beta), sin(beta)],    psi_r = psi_L

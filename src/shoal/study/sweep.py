@@ -155,7 +155,7 @@ def read_sweep(path: str | Path, text: str | None = None) -> SweepFile:
         raise SweepFileError(source, _problems_from(exc)) from None
 
 
-_metric_cache: dict[int, tuple[str, ...]] = {}
+_metric_cache: dict[tuple[int, bool], tuple[str, ...]] = {}
 
 
 def metric_names(scenario=None) -> tuple[str, ...]:
@@ -169,9 +169,10 @@ def metric_names(scenario=None) -> tuple[str, ...]:
 
         scenario = paper_scenario()
     n_v = len(scenario.vessels)
-    if n_v in _metric_cache:
-        return _metric_cache[n_v]
     run = scenario.run_for(scenario.schemes[0])
+    key = (n_v, run.cooperative)  # a cooperative scenario has the network's columns too
+    if key in _metric_cache:
+        return _metric_cache[key]
     fake = BatchResult(
         runs=[run],
         options=SimulationOptions(record_interval=0),
@@ -184,7 +185,7 @@ def metric_names(scenario=None) -> tuple[str, ...]:
     )
     cols = metrics_table(fake).columns
     names = tuple(c for c in cols if c not in ("scheme", "run", "vessel", "diverged"))
-    _metric_cache[n_v] = names
+    _metric_cache[key] = names
     return names
 
 
