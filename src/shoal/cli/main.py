@@ -38,6 +38,7 @@ from shoal.cli.tables import (
     _fmt,
     comparison_tables,
     lost_lines,
+    network_table,
     reference_tables,
     saturated_text,
     vessel_table,
@@ -473,6 +474,9 @@ def _print_results(scenario, spec, options, result, all_readings: bool, wide: bo
     for table in comparison_tables(mt, wide):
         console.print(table)
     console.print(vessel_table(mt))
+    net = network_table(mt)
+    if net is not None:
+        console.print(net)
     for line in lost_lines(mt):
         console.print(f"[red]LOST[/red] {plain(line)}")
     reference = scenario.reference

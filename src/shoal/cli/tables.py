@@ -95,6 +95,40 @@ def vessel_table(mt) -> Table:
     return table
 
 
+def network_table(mt) -> Table | None:
+    """Per scheme: the network's and the avoidance's totals over its vessels (messages
+    sent, received and lost, the oldest message used, the least distances, the time within
+    the safety radius, collisions); None where no run cooperates."""
+    from shoal.report.metrics import records
+
+    rows = [r for r in records(mt) if "messages_sent" in r]
+    if not rows:
+        return None
+    table = Table(title="Network and collision avoidance (over each scheme's vessels)")
+    for col in ("scheme", "sent", "received", "lost", "oldest message (s)",
+                "min dist (m)", "min obstacle clearance (m)", "below safety (s)",
+                "collisions"):  # fmt: skip
+        table.add_column(col, overflow="fold")
+    by: dict[str, list[dict]] = {}
+    for r in rows:
+        by.setdefault(r["scheme"], []).append(r)
+
+    def total(rs, key, how=sum):
+        vals = [x[key] for x in rs if x[key] == x[key]]  # NaN: not recorded
+        return how(vals) if vals else float("nan")
+
+    for scheme, rs in by.items():
+        coll = total(rs, "collisions")
+        table.add_row(
+            plain(scheme), _fmt(total(rs, "messages_sent")), _fmt(total(rs, "messages_received")),
+            _fmt(total(rs, "messages_lost")), _fmt(total(rs, "max_message_age", max)),
+            _fmt(total(rs, "min_distance", min)), _fmt(total(rs, "min_obstacle_clearance", min)),
+            _fmt(total(rs, "time_below_safety")),
+            f"[red]{_fmt(coll)}[/red]" if coll > 0 else _fmt(coll),
+        )  # fmt: skip
+    return table
+
+
 def saturated_text(fraction: float) -> str:
     """A saturated fraction as shown everywhere (terminal and report): a percentage, 1 decimal."""
     from shoal.report.html import saturated_text as text

@@ -49,7 +49,8 @@ N_SHARE = 46  # 0: a message carries the sender's measured state; 1: its referen
 N_NREF = 47  # 9: the vessel's last fused reference (eta_r and its two derivatives)
 N_PREDICT = 56  # 1: a message held is extrapolated by its age before it is used
 N_DAMP = 57  # the avoidance's damping of the approach speed (N s/m)
-N_OBS = 58  # obstacles start here
+N_NOUT = 58  # how many vessels hear this one (0: it sends nothing)
+N_OBS = 59  # obstacles start here
 L_SEND, L_A, L_DELTA, L_GE, L_HELD = 0, 1, 2, 5, 6
 L_ARR = L_HELD + NM
 _HEADER = N_OBS
@@ -105,6 +106,7 @@ def pack_network(grp, options) -> np.ndarray:
             row = out[k, i]
             row[N_PIN] = lk.pin[i]
             row[N_NIN] = len(lk.senders[i])
+            row[N_NOUT] = sum(1 for s in lk.senders for j, _, _ in s if j == i)
             row[N_EVERY] = every
             row[N_RING] = ring
             row[N_KEYLO], row[N_KEYHI] = key_parts(int(keys[i]))
@@ -214,7 +216,7 @@ def network_step(net, n, t, meas_all, t_of):
     lsize = L_ARR + ring
     for j in range(n_v):
         row = net[j]
-        if n % int(row[N_EVERY]) != 0 or not _should_send(row, meas_all[j]):
+        if row[N_NOUT] < 0.5 or n % int(row[N_EVERY]) != 0 or not _should_send(row, meas_all[j]):
             continue
         k = int(row[N_K])
         slot = k % ring
