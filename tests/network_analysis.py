@@ -94,37 +94,52 @@ def modal_solution(graph, kp, kd, xi0, xi_dot0, t) -> np.ndarray:
 
 
 def _step_maps(n: int, kp: float, kd: float, dt: float):
-    """(Phi, Gamma) of z' = A0 z + u, A0 = [[0, I], [-Kp I, -Kd I]], u held over dt:
-    z(dt) = Phi z(0) + Gamma u (exact, from the augmented exponential)."""
+    """(Phi, Gamma, Gamma2) of z' = A0 z + u0 + u1 s over one step, A0 = [[0, I], [-Kp I,
+    -Kd I]], s the time into the step: z(dt) = Phi z(0) + Gamma u0 + Gamma2 u1 (exact, from
+    the exponential of the augmented matrix [[A0, I, 0], [0, 0, I], [0, 0, 0]])."""
     a0 = np.zeros((2 * n, 2 * n))
     a0[:n, n:] = np.eye(n)
     a0[n:, :n] = -kp * np.eye(n)
     a0[n:, n:] = -kd * np.eye(n)
-    aug = np.zeros((4 * n, 4 * n))
-    aug[: 2 * n, : 2 * n] = a0
-    aug[: 2 * n, 2 * n :] = np.eye(2 * n)
+    m = 2 * n
+    aug = np.zeros((3 * m, 3 * m))
+    aug[:m, :m] = a0
+    aug[:m, m : 2 * m] = np.eye(m)
+    aug[m : 2 * m, 2 * m :] = np.eye(m)
     e = expm(aug * dt)
-    return e[: 2 * n, : 2 * n], e[: 2 * n, 2 * n :]
+    return e[:m, :m], e[:m, m : 2 * m], e[:m, 2 * m :]
 
 
-def sampled_solution(graph, kp, kd, xi0, xi_dot0, dt, n_steps, delay_steps=0) -> np.ndarray:
+def sampled_solution(
+    graph, kp, kd, xi0, xi_dot0, dt, n_steps, delay_steps=0, lead_speed=0.0
+) -> np.ndarray:
     """xi at t_k = k dt, k = 0..n_steps ((n_steps + 1, n)) of one axis when each vessel
     holds its neighbours' messages over a step (zero-order hold): over [t_k, t_k + dt] the
     neighbour terms are W (Kp xi(t_m) + Kd xi'(t_m)) with m = k - delay_steps, the newest
     message delivered by t_k. Until the first message is delivered (k < delay_steps) a
     vessel hears only the leader (its W row is 0 and it tracks its slot), as the network's
-    docstring says. Exact for the held inputs (no integration error)."""
+    docstring says. Exact for the held inputs (no integration error).
+
+    ``lead_speed`` (m/s) is the leader's speed along this axis (a straight path): a held
+    message is a pose of the past while the slot moves on, so the reference error gains
+    w_i v (t - t_m), w_i = sum_j W_ij (the message is not extrapolated to its age)."""
     n = graph.n
     w = coupling(graph)
-    phi, gamma = _step_maps(n, kp, kd, dt)
+    phi, gamma, gamma2 = _step_maps(n, kp, kd, dt)
     bh = np.zeros((2 * n, 2 * n))
     bh[n:, :n] = kp * w
     bh[n:, n:] = kd * w
+    ramp = np.concatenate([np.zeros(n), -kp * w.sum(axis=1) * lead_speed])
     zs = np.empty((n_steps + 1, 2 * n))
     zs[0] = np.concatenate([np.asarray(xi0, float), np.asarray(xi_dot0, float)])
     for k in range(n_steps):
         m = k - delay_steps
-        zs[k + 1] = phi @ zs[k] + (gamma @ (bh @ zs[m]) if m >= 0 else 0.0)
+        if m >= 0:
+            # the ramp starts at the message's age at t_k: delay_steps dt
+            u0 = bh @ zs[m] + ramp * (delay_steps * dt)
+            zs[k + 1] = phi @ zs[k] + gamma @ u0 + gamma2 @ ramp
+        else:
+            zs[k + 1] = phi @ zs[k]
     return zs[:, :n]
 
 

@@ -8,14 +8,30 @@ formation error obeys a linear system whose modes the graph's Laplacian gives.
 
 from __future__ import annotations
 
+import importlib.util
 import math
+import sys
+from pathlib import Path
 
 import network_analysis as na
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from shoal import BernoulliLoss, GilbertElliottLoss, Graph
+from shoal import (
+    NO_DISTURBANCE,
+    BernoulliLoss,
+    GilbertElliottLoss,
+    Graph,
+    NoObserver,
+    Run,
+    SimulationOptions,
+    VesselParameters,
+    simulate,
+    straight_line,
+)
+
+REPO = Path(__file__).resolve().parents[1]
 
 KP, KD = 1.0, 1.2  # 1/s^2, 1/s: the double-integrator fleet's PD gains (convergence tests)
 DELAY_KP, DELAY_KD = 1.0, 0.2  # resonant (damping 0.1), so the delay margin is finite
@@ -176,3 +192,120 @@ def test_markov_loss_std_of_independent_losses_is_binomial():
     loss = GilbertElliottLoss(0.3, 0.7, 0.1, 0.1)  # rho = 0 and equal losses: Bernoulli
     assert na.markov_loss_std(loss, 500) == pytest.approx(math.sqrt(0.1 * 0.9 / 500))
     assert BernoulliLoss(0.1).mean_loss == pytest.approx(loss.mean_loss)
+
+
+def test_sampled_solution_with_a_moving_leader_against_absolute_coordinates():
+    """The ramp term (a held message is a pose of the past while the slot moves on)
+    against a brute-force integration of the positions themselves: leader p_t = v t, each
+    vessel's reference fused from its slot and the held (p_j + eps_i - eps_j), RK4 with
+    20 substeps per hold step."""
+    g = GRAPHS["random5"]
+    n, dt, v, steps = g.n, 0.05, 0.7, 200
+    rng = np.random.default_rng(9)
+    eps, xi0, v0 = rng.normal(size=n), rng.normal(size=n), rng.normal(size=n)
+    a, b = g.adjacency(), g.pinning()
+    total = a.sum(1) + b
+
+    for delay in (0, 3):
+        p, pd = eps + xi0, v + v0  # absolute positions and velocities at t = 0
+        hist = [(p.copy(), pd.copy())]
+        out = [p - eps]
+        for k in range(steps):
+            m = k - delay
+            held = hist[m] if m >= 0 else None
+
+            def acc(t, p, pd, held=held):
+                if held is None:  # no message yet: the slot alone
+                    ref, ref_d = v * t + eps, np.full(n, v)
+                else:
+                    implied = held[0][None, :] + eps[:, None] - eps[None, :]  # [i, j]
+                    ref = (b * (v * t + eps) + (a * implied).sum(1)) / total
+                    ref_d = (b * v + a @ held[1]) / total
+                return -KP * (p - ref) - KD * (pd - ref_d)
+
+            h = dt / 20
+            for s in range(20):
+                t = k * dt + s * h
+                k1 = pd, acc(t, p, pd)
+                k2 = pd + h / 2 * k1[1], acc(t + h / 2, p + h / 2 * k1[0], pd + h / 2 * k1[1])
+                k3 = pd + h / 2 * k2[1], acc(t + h / 2, p + h / 2 * k2[0], pd + h / 2 * k2[1])
+                k4 = pd + h * k3[1], acc(t + h, p + h * k3[0], pd + h * k3[1])
+                p = p + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+                pd = pd + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+            hist.append((p.copy(), pd.copy()))
+            out.append(p - v * (k + 1) * dt - eps)
+        model = na.sampled_solution(g, KP, KD, xi0, v0, dt, steps, delay, lead_speed=v)
+        assert np.abs(np.array(out) - model).max() < 1e-8
+        # and the ramp matters: without it the model is off by far more
+        plain = na.sampled_solution(g, KP, KD, xi0, v0, dt, steps, delay)
+        assert np.abs(np.array(out) - plain).max() > 1e-3
+
+
+# ---------------------------------------------------------------------------
+# the double-integrator fleet through the engine
+# ---------------------------------------------------------------------------
+
+DOUBLE_INTEGRATOR = VesselParameters(
+    m11=20.0, m22=20.0, m33=5.0, m23=0.0, m32=0.0,
+    d11=0.0, d22=0.0, d33=0.0, d23=0.0, d32=0.0,
+    source="a double integrator: m11 = m22 (no Munk moment), no damping",
+)  # fmt: skip
+LEAD_SPEED = 0.5  # m/s, along x
+
+
+def _pd_controller():
+    """examples/pd_controller.py's PDController, imported by file path."""
+    name = "shoal_examples_pd_controller"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, REPO / "examples" / "pd_controller.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name].PDController
+
+
+def di_run(xi0, xi_dot0, formation=None, network=None, kp=KP, kd=KD, speed=LEAD_SPEED):
+    """A fleet of double integrators behind a leader on the x axis at ``speed`` (m/s),
+    starting at xi0 (n, 2) m off its slots with xi' = xi_dot0 (n, 2) m/s, heading 0 (it
+    stays 0: r = 0, so R = I and Cbar = 0), actuators that never saturate. Slots eps_i =
+    (-4 i, 3 (-1)^i, 0) m."""
+    xi0, xi_dot0 = np.asarray(xi0, float), np.asarray(xi_dot0, float)
+    n = len(xi0)
+    eps = np.array([[-4.0 * i, 3.0 * (-1) ** i, 0.0] for i in range(n)])
+    eta0 = eps + np.column_stack([xi0, np.zeros(n)])  # the leader starts at the origin
+    nu0 = np.column_stack([speed + xi_dot0[:, 0], xi_dot0[:, 1], np.zeros(n)])
+    pd = _pd_controller()(kp=kp, kd=kd)
+    return Run(
+        nominal=[DOUBLE_INTEGRATOR] * n,
+        plant=[DOUBLE_INTEGRATOR] * n,
+        eta0=eta0,
+        nu0=nu0,
+        offsets=eps,
+        path=straight_line(length=1000.0, speed=speed),
+        tau_max=np.full(3, 1e9),
+        observer=NoObserver(),
+        controller=pd,
+        disturbance=NO_DISTURBANCE,
+        label="double integrators",
+        formation=formation,
+        network=network,
+    )
+
+
+def test_the_fleet_is_a_double_integrator_under_pd():
+    """With the virtual leader (no messages) each vessel's slot error obeys xi'' + Kd xi'
+    + Kp xi = 0 on both axes: the held model with no neighbours (no hold to speak of),
+    to RK4's error."""
+    rng = np.random.default_rng(1)
+    xi0, v0 = rng.uniform(-2, 2, (3, 2)), rng.uniform(-0.3, 0.3, (3, 2))
+    dt, t_end = 0.01, 10.0
+    res = simulate(di_run(xi0, v0), SimulationOptions(dt=dt, t_end=t_end, record_interval=dt))
+    assert not res.diverged[0]
+    xi = res.channel("eta_e")[0]
+    alone = Graph(3, tuple((-1, i, 1.0) for i in range(3)))
+    for axis in (0, 1):
+        want = na.sampled_solution(alone, KP, KD, xi0[:, axis], v0[:, axis], dt, 1000)
+        err = np.abs(xi[:, :, axis] - want).max()
+        print(f"axis {axis}: engine - closed form {err:.2e} m")
+        assert err < 1e-8
+    assert np.all(xi[:, :, 2] == 0)  # the heading never moves
