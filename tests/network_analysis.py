@@ -37,6 +37,7 @@ __all__ = [
     "closed_loop_matrix",
     "modal_solution",
     "sampled_solution",
+    "held_slowest_rate",
     "crossing_frequencies",
     "delay_margin",
     "dde_solution",
@@ -141,6 +142,20 @@ def sampled_solution(
         else:
             zs[k + 1] = phi @ zs[k]
     return zs[:, :n]
+
+
+def held_slowest_rate(graph, kp: float, kd: float, dt: float) -> float:
+    """The slowest decay rate (1/s) of :func:`sampled_solution`'s one-step map (no delay):
+    max log|eig(Phi + Gamma Bh)| / dt. It tends to :func:`slowest_rate` as dt -> 0; the
+    hold adds about Kp lambda(W) dt / 2 of damping to each mode, so lightly damped slow
+    modes decay measurably faster at dt = 0.01 s."""
+    n = graph.n
+    w = coupling(graph)
+    phi, gamma, _ = _step_maps(n, kp, kd, dt)
+    bh = np.zeros((2 * n, 2 * n))
+    bh[n:, :n] = kp * w
+    bh[n:, n:] = kd * w
+    return float(np.max(np.log(np.abs(np.linalg.eigvals(phi + gamma @ bh)))) / dt)
 
 
 def crossing_frequencies(kp: float, kd: float, gain: float) -> np.ndarray:

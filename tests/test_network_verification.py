@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib.util
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import network_analysis as na
@@ -19,10 +20,15 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from shoal import (
+    LEADER,
     NO_DISTURBANCE,
+    BatchResult,
     BernoulliLoss,
+    Consensus,
+    EventTrigger,
     GilbertElliottLoss,
     Graph,
+    Network,
     NoObserver,
     Run,
     SimulationOptions,
@@ -30,6 +36,7 @@ from shoal import (
     simulate,
     straight_line,
 )
+from shoal.engine.options import METRIC_FIELDS, NETWORK_METRIC_FIELDS
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -114,6 +121,22 @@ def test_sampled_solution_without_neighbours_is_the_pd_solution():
     t = 5.0
     x = math.exp(sigma * t) * (math.cos(w * t) - sigma / w * math.sin(w * t))
     assert s[-1] == pytest.approx([x, -2 * x], abs=1e-12)
+
+
+def test_held_slowest_rate_tends_to_the_continuous_one():
+    """The held one-step map's slowest rate: its shift from max Re(s) halves with dt, and
+    it is the decay rate that sampled_solution shows (ring6: slow mode lightly damped)."""
+    g = GRAPHS["ring6"]
+    cont = na.slowest_rate(g, KP, KD)
+    shifts = [na.held_slowest_rate(g, KP, KD, dt) - cont for dt in (0.02, 0.01, 0.005)]
+    assert shifts[0] < 0  # the hold damps: the slow mode decays faster
+    for coarse, fine in zip(shifts, shifts[1:], strict=False):
+        assert 1.8 < coarse / fine < 2.2
+    xi0, v0 = _initial(6)
+    xi = na.sampled_solution(g, KP, KD, xi0[:, 1], v0[:, 1], 0.01, 10000)
+    t = np.arange(10001) * 0.01
+    fit = na.envelope_rate(t, np.linalg.norm(xi, axis=1), 30.0, 100.0)
+    assert fit == pytest.approx(na.held_slowest_rate(g, KP, KD, 0.01), rel=2e-3)
 
 
 def test_delay_margin_puts_a_root_on_the_imaginary_axis():
@@ -245,6 +268,11 @@ def test_sampled_solution_with_a_moving_leader_against_absolute_coordinates():
 # the double-integrator fleet through the engine
 # ---------------------------------------------------------------------------
 
+needs_engine = pytest.mark.skipif(
+    not hasattr(BatchResult, "network"),
+    reason="the engine's network support (BatchResult.network) is not on this branch yet",
+)
+
 DOUBLE_INTEGRATOR = VesselParameters(
     m11=20.0, m22=20.0, m33=5.0, m23=0.0, m32=0.0,
     d11=0.0, d22=0.0, d33=0.0, d23=0.0, d32=0.0,
@@ -309,3 +337,273 @@ def test_the_fleet_is_a_double_integrator_under_pd():
         print(f"axis {axis}: engine - closed form {err:.2e} m")
         assert err < 1e-8
     assert np.all(xi[:, :, 2] == 0)  # the heading never moves
+
+
+def _totals(res, run=0):
+    """BatchResult.network of one run as {field: per-vessel array}."""
+    return {f: res.network[run, :, k] for k, f in enumerate(NETWORK_METRIC_FIELDS)}
+
+
+def _initial(n, seed=2):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-2, 2, (n, 2)), rng.uniform(-0.3, 0.3, (n, 2))
+
+
+CONSENSUS_T_END = {"chain3": 20.0, "star4": 20.0, "ring6": 100.0, "random5": 60.0}
+
+
+@needs_engine
+@pytest.mark.parametrize("name", sorted(GRAPHS))
+def test_consensus_follows_the_modal_solution(name):
+    """1. Consensus with messages at every step: the engine's slot errors (eta_e) equal
+    the held-message model (exact for the zero-order hold of one step) to RK4's error on
+    both axes (x with the leader's ramp), and the continuous modal solution expm(F t) z0
+    within the hold's O(dt) effect."""
+    g = GRAPHS[name]
+    xi0, v0 = _initial(g.n)
+    dt, every, t_end = 0.01, 5, CONSENSUS_T_END[name]
+    opts = SimulationOptions(dt=dt, t_end=t_end, record_interval=every * dt)
+    res = simulate(di_run(xi0, v0, Consensus(g)), opts)
+    assert not res.diverged[0]
+    xi = res.channel("eta_e")[0]
+    n_steps = opts.n_steps
+    for axis, speed in ((0, LEAD_SPEED), (1, 0.0)):
+        held = na.sampled_solution(g, KP, KD, xi0[:, axis], v0[:, axis], dt, n_steps,
+                                   lead_speed=speed)[::every]  # fmt: skip
+        err = np.abs(xi[:, :, axis] - held).max()
+        print(f"{name} axis {axis}: engine - held model {err:.2e} m")
+        assert err < 1e-6
+    cont = na.modal_solution(g, KP, KD, xi0[:, 1], v0[:, 1], res.time)
+    err = np.abs(xi[:, :, 1] - cont).max()
+    print(f"{name} y: engine - continuous modal solution {err:.2e} m")
+    # the hold delays the neighbours' terms by dt / 2 on average: measured 2e-3 to 2.3e-2
+    # m at dt = 0.01 s from initial errors of 2 m (ring6 largest, its slow mode lightly
+    # damped); first order in dt (test_sampled_solution_converges_...)
+    assert err < 0.03
+    assert np.all(xi[:, :, 2] == 0)
+
+
+@needs_engine
+@pytest.mark.parametrize("name", ["ring6", "random5"])
+def test_consensus_decays_at_the_slowest_mode(name):
+    """1. The envelope of ||xi_y(t)|| decays at max Re(s) of s^2 + Kd mu s + Kp mu over
+    the eigenvalues mu of (B + D)^-1 (L + B) (graphs whose slowest mode is separated and
+    has a real eigenvector, so the envelope is a clean exponential; chain and star have
+    mu = 1 only, a Jordan block, whose t^k factor biases a log-linear fit)."""
+    g = GRAPHS[name]
+    xi0, v0 = _initial(g.n)
+    t_end = CONSENSUS_T_END[name]
+    opts = SimulationOptions(dt=0.01, t_end=t_end, record_interval=0.05)
+    res = simulate(di_run(xi0, v0, Consensus(g)), opts)
+    norm = np.linalg.norm(res.channel("eta_e")[0, :, :, 1], axis=1)
+    t0 = {"ring6": 30.0, "random5": 20.0}[name]  # the faster modes are e^-6 down by then
+    rate = na.envelope_rate(res.time, norm, t0, t_end)
+    analytic = na.slowest_rate(g, KP, KD)
+    held = na.held_slowest_rate(g, KP, KD, 0.01)
+    print(f"{name}: fitted {rate:.5f}, held-model {held:.5f}, continuous {analytic:.5f} 1/s")
+    assert rate == pytest.approx(held, rel=0.01)
+    # the hold's extra damping (~Kp lambda(W) dt / 2) moves ring6's slow mode by 7%
+    assert rate == pytest.approx(analytic, rel=0.10)
+    assert rate < 0
+
+
+PAIR = Graph(2, ((-1, 0, 1.0), (-1, 1, 1.0), (1, 0, 1.0), (0, 1, 1.0)))
+"""Two vessels, both pinned, each hearing the other: W = [[0, 1/2], [1/2, 0]], alpha = 1/2."""
+
+
+@needs_engine
+@pytest.mark.parametrize(("factor", "grows"), [(0.9, False), (1.1, True)])
+def test_delay_margin_through_the_engine(factor, grows):
+    """2. Delay 10% below the analytic margin tau*: the formation error decays; 10% above:
+    it grows. dt = 0.005 s: the delay is rounded up to a step (<= dt) and the hold adds
+    ~dt / 2, 0.0075 s together, far inside the 0.06 s margin of tau* = 0.60 s. On the y
+    axis (the leader moves along x, so no ramp); the antisymmetric mode (lambda = -1/2)
+    is the one that crosses, the symmetric one decays at both delays."""
+    tau, _ = na.delay_margin(DELAY_KP, DELAY_KD, np.linalg.eigvals(na.coupling(PAIR)))
+    assert tau == pytest.approx(0.601, abs=1e-3)
+    dt, t_end, every = 0.005, 200.0, 10
+    xi0 = np.array([[0.0, 1.0], [0.0, -0.5]])
+    run = di_run(xi0, np.zeros((2, 2)), Consensus(PAIR), Network(delay=factor * tau),
+                 kp=DELAY_KP, kd=DELAY_KD)  # fmt: skip
+    opts = SimulationOptions(dt=dt, t_end=t_end, record_interval=every * dt)
+    res = simulate(run, opts)
+    assert not res.diverged[0]
+    y = res.channel("eta_e")[0, :, :, 1]
+    t = res.time
+    anti, sym = y[:, 0] - y[:, 1], y[:, 0] + y[:, 1]
+
+    def peak(sig, a, b):
+        return np.abs(sig[(t >= a) & (t <= b)]).max()
+
+    ratio = peak(anti, 150, 200) / peak(anti, 50, 100)
+    print(f"delay {factor} tau* = {factor * tau:.4f} s: late/early envelope {ratio:.3f}")
+    assert (ratio > 2.0) if grows else (ratio < 0.5)
+    assert peak(sym, 150, 200) < 1e-3 * peak(sym, 0, 10)
+    # and the engine is the held model with the delay in whole steps, on both axes (on x
+    # the delayed poses lag the moving slots: a steady error of about -v tau)
+    d = math.ceil(factor * tau / dt - 1e-9)
+    for axis, speed in ((0, LEAD_SPEED), (1, 0.0)):
+        model = na.sampled_solution(PAIR, DELAY_KP, DELAY_KD, xi0[:, axis], [0, 0], dt,
+                                    opts.n_steps, delay_steps=d, lead_speed=speed)  # fmt: skip
+        err = np.abs(res.channel("eta_e")[0, :, :, axis] - model[::every]).max()
+        print(f"axis {axis}: engine - held model with {d} steps of delay: {err:.2e} m")
+        assert err < 1e-6
+
+
+@needs_engine
+def test_complete_graph_reproduces_the_virtual_leader(paper_scenario):
+    """3. On the paper scenario (SC-ESO), a graph with leader edges only gives the virtual
+    leader's records bit for bit (the network kernel with nothing to send is the paper's
+    loop); the complete graph, every vessel pinned, no delay, converges to the same
+    formation: its errors after the transient and its IAE match the virtual leader's
+    within the tolerances measured here (the transients differ: each vessel's reference
+    also moves with the others' errors)."""
+    scen = paper_scenario
+    base = scen.run_for(scen.schemes[0])
+    assert base.label == "SC-ESO"
+    alone = Consensus(Graph(3, tuple((LEADER, i, 1.0) for i in range(3))))
+    complete = Consensus(Graph.named("complete", 3))
+    runs = [base, replace(base, formation=alone), replace(base, formation=complete)]
+    res = simulate(runs, scen.options)
+    assert not res.diverged.any()
+    n_ch = 27  # CHANNELS: the paper's records, the network's come after
+    assert np.array_equal(res.records[0, ..., :n_ch], res.records[1, ..., :n_ch])
+    assert np.array_equal(res.accumulators[0], res.accumulators[1])
+    err = res.channel("eta_e")[:, :, :, :2]
+    late = res.time >= 50.0
+    diff_all = np.abs(err[2] - err[0]).max()
+    diff_late = np.abs(err[2, late] - err[0, late]).max()
+    size_late = np.abs(err[0, late]).max()
+    iae = res.accumulators[:, :, METRIC_FIELDS.index("iae_pos")]
+    rel = np.abs(iae[2] - iae[0]) / iae[0]
+    print(
+        f"complete vs virtual leader: eta_e differs by {diff_all:.3e} m at most, "
+        f"{diff_late:.3e} m after 50 s (errors themselves {size_late:.3e} m); "
+        f"IAE {iae[0]} vs {iae[2]} m s, relative {rel}"
+    )
+    assert diff_late < 0.05
+    assert rel.max() < 0.2
+
+
+CHAIN = Graph.named("chain", 3)
+"""leader -> 0 -> 1 -> 2: vessels 1 and 2 hear one sender each and are not pinned, so
+their reference is that sender's last message plus the offset, nothing else."""
+THRESHOLDS = (0.01, 0.05, 0.2, 1.0)  # m
+
+
+@needs_engine
+def test_event_triggering_sends_less_and_keeps_its_bound():
+    """4. Event-triggered messages (position threshold th) on the chain behind a moving
+    leader, no delay or loss, records at every step. Checked: the messages sent fall as
+    th grows and stay below the periodic count; every vessel receives exactly what its
+    sender sent; and for vessels 1 and 2, whose reference is their sender's last message
+    plus the offset delta (heading 0), the receiver's copy p_copy = eta_r - delta is (a)
+    within th of the sender's measured position at every step, (b) unchanged between
+    deliveries (zero-order hold), (c) equal to the sender's position at a delivery."""
+    xi0, v0 = _initial(3, seed=4)
+    dt, t_end = 0.01, 30.0
+    opts = SimulationOptions(dt=dt, t_end=t_end, record_interval=dt)
+    nets = [Network()] + [Network(trigger=EventTrigger(position=th)) for th in THRESHOLDS]
+    res = simulate([di_run(xi0, v0, Consensus(CHAIN), net) for net in nets], opts)
+    assert not res.diverged.any()
+    sent = [_totals(res, k)["messages_sent"].sum() for k in range(len(nets))]
+    print(f"messages sent: periodic {sent[0]:.0f}, thresholds {THRESHOLDS}: {sent[1:]}")
+    assert sent[0] >= 3 * opts.n_steps  # every vessel at every step (3 senders)
+    assert all(a >= b for a, b in zip(sent[1:], sent[2:], strict=False))
+    assert sent[1] < sent[0] and sent[-1] < sent[1] / 10
+    eps = res.runs[0].offsets
+    eta, eta_r = res.channel("eta")[:, :, :, :2], res.channel("eta_r")[:, :, :, :2]
+    msgs = res.channel("messages")  # [sent, received, lost], cumulative
+    for k, th in enumerate(THRESHOLDS, start=1):
+        tot = _totals(res, k)
+        for rx, tx in ((1, 0), (2, 1)):
+            assert tot["messages_received"][rx] == tot["messages_sent"][tx]
+            copy = eta_r[k, :, rx] - (eps[rx, :2] - eps[tx, :2])
+            gap = np.linalg.norm(copy - eta[k, :, tx], axis=1)
+            fresh = np.diff(msgs[k, :, rx, 1]) > 0  # a delivery at step i + 1
+            held = np.abs(np.diff(copy, axis=0)).max(axis=1)
+            print(f"th {th}: vessel {rx} copy within {gap.max():.4f} m of vessel {tx}")
+            assert gap.max() <= th * (1 + 1e-9)
+            assert gap.max() > 0.5 * th  # the copy did go stale: the trigger was used
+            assert np.all(held[~fresh] == 0)
+            assert np.all(gap[1:][fresh] < 1e-9)
+
+
+@needs_engine
+def test_bernoulli_loss_rate():
+    """5. BernoulliLoss(p): the fraction of the ring's messages lost is p within a
+    binomial 5-sigma band; every message on a link is either received or lost (no delay,
+    none in flight at the end)."""
+    g = GRAPHS["ring6"]
+    xi0, v0 = _initial(6)
+    p = 0.1
+    opts = SimulationOptions(dt=0.01, t_end=20.0, record_interval=0.1)
+    res = simulate(di_run(xi0, v0, Consensus(g), Network(loss=BernoulliLoss(p), seed=5)), opts)
+    tot = _totals(res)
+    for i in range(6):
+        heard = sum(tot["messages_sent"][j] for j, _ in g.senders(i))
+        assert tot["messages_received"][i] + tot["messages_lost"][i] == heard
+    lost, got = tot["messages_lost"].sum(), tot["messages_received"].sum()
+    n = lost + got
+    frac = lost / n
+    band = 5 * math.sqrt(p * (1 - p) / n)
+    print(f"Bernoulli {p}: lost {frac:.4f} of {n:.0f} messages (band +-{band:.4f})")
+    assert abs(frac - p) < band
+    assert n >= 12 * opts.n_steps  # 12 links, a message per step
+
+
+@needs_engine
+def test_gilbert_elliott_loss_rate_and_bursts():
+    """5. GilbertElliottLoss: the long-run loss equals mean_loss within 5 sigma of the
+    chain's own spread (Var of a stationary two-state chain's loss count,
+    :func:`network_analysis.markov_loss_std`, ~2.5 x the binomial sigma here); and the
+    losses come in bursts: the oldest message a vessel had to use is far older than with
+    independent losses of the same rate."""
+    g = GRAPHS["ring6"]
+    xi0, v0 = _initial(6)
+    ge = GilbertElliottLoss(p_good_bad=0.02, p_bad_good=0.2)
+    opts = SimulationOptions(dt=0.01, t_end=20.0, record_interval=0.1)
+    runs = [
+        di_run(xi0, v0, Consensus(g), Network(loss=ge, seed=5)),
+        di_run(xi0, v0, Consensus(g), Network(loss=BernoulliLoss(ge.mean_loss), seed=5)),
+    ]
+    res = simulate(runs, opts)
+    tot = _totals(res, 0)
+    per_link = tot["messages_sent"][0]
+    lost, got = tot["messages_lost"].sum(), tot["messages_received"].sum()
+    frac = lost / (lost + got)
+    links = np.count_nonzero(g.adjacency())  # 12, independent chains
+    band = 5 * na.markov_loss_std(ge, per_link) / math.sqrt(links)
+    print(f"Gilbert-Elliott: lost {frac:.4f}, mean_loss {ge.mean_loss:.4f} (band +-{band:.4f})")
+    assert abs(frac - ge.mean_loss) < band
+    age_ge = _totals(res, 0)["max_message_age"].max()
+    age_b = _totals(res, 1)["max_message_age"].max()
+    print(f"oldest message used: Gilbert-Elliott {age_ge:.3f} s, Bernoulli {age_b:.3f} s")
+    assert age_ge > 2 * age_b
+
+
+def _jittery(seed):
+    xi0, v0 = _initial(6)
+    net = Network(delay=0.05, jitter=0.05, loss=BernoulliLoss(0.2), seed=seed)
+    return di_run(xi0, v0, Consensus(GRAPHS["ring6"]), net)
+
+
+@needs_engine
+def test_network_is_deterministic():
+    """6. The same seed gives bit-identical records and totals; another seed other losses;
+    a batch gives its runs' single results, on one thread or two."""
+    opts1 = SimulationOptions(dt=0.01, t_end=10.0, record_interval=0.05, threads=1)
+    opts2 = replace(opts1, threads=2)
+    a1, a2 = simulate(_jittery(3), opts1), simulate(_jittery(3), opts1)
+    c = simulate(_jittery(4), opts1)
+    batch = simulate([_jittery(3), _jittery(4)], opts2)
+
+    def same(x, y):
+        return x.shape == y.shape and np.array_equal(x, y, equal_nan=True)
+
+    assert same(a1.records, a2.records) and same(a1.network, a2.network)
+    assert not np.array_equal(a1.network, c.network)  # other losses
+    assert not same(a1.records, c.records)
+    assert same(batch.records[0], a1.records[0]) and same(batch.records[1], c.records[0])
+    assert same(batch.network[0], a1.network[0]) and same(batch.network[1], c.network[0])
+    assert same(batch.accumulators[0], a1.accumulators[0])
