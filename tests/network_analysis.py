@@ -281,3 +281,93 @@ def random_rooted_graph(n: int, seed: int, extra: int = 4):
         if j != i and (j, i) not in edges:
             edges[(j, i)] = float(rng.uniform(0.5, 2.0))
     return Graph(n, tuple((j, i, w) for (j, i), w in edges.items()))
+
+
+def _implied(src, eps):
+    """[eta, eta_dot, eta_ddot] (9) implied for a vessel at offset eps (3, m, m, rad) in
+    the frame of ``src`` = [eta (3), eta_dot (3), eta_ddot (3)] (Fu et al. 2021, Eq. 4
+    with its derivatives; written here from the formulas, not from shoal's kernel)."""
+    x, y, psi, xd, yd, r, xdd, ydd, rd = src
+    c, s = math.cos(psi), math.sin(psi)
+    ex, ey, ep = eps
+    a0, a1 = -r * ey, r * ex  # S(r) eps
+    b0, b1 = -r * r * ex - rd * ey, -r * r * ey + rd * ex  # (S(r)^2 + S(r_dot)) eps
+    return np.array([
+        x + c * ex - s * ey, y + s * ex + c * ey, psi + ep,
+        xd + c * a0 - s * a1, yd + s * a0 + c * a1, r,
+        xdd + c * b0 - s * b1, ydd + s * b0 + c * b1, rd,
+    ])  # fmt: skip
+
+
+def _wrap(a):
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def replica_fleet(run, dt: float, n_steps: int, kp: float, kd: float):
+    """An independent simulation of a run of exact double integrators (earth frame, x, y,
+    psi each obey eta'' = a) under the PD law a = eta_r'' - Kp e - Kd e', e = eta - eta_r
+    (heading wrapped), with the fused reference of :mod:`shoal.guidance.formation`:
+    vessel i's eta_r is the weighted mean of its slot behind the leader (b_i) and of
+    :func:`_implied` (message of j, delta_ij) (a_ij), headings unwrapped around the first
+    source's. Messages every step, no delay: at the start of step n every vessel sends
+    its pose, velocity and the reference acceleration of its last evaluation (zeros before
+    the first), and the receivers hold them over the step. RK4. Returns (eta, eta_r) at
+    t_k = k dt, each (n_steps + 1, n, 3)."""
+    from shoal.guidance.path import LEADER_SIZE, leader_state
+
+    links = run.reference_links()
+    n = run.n_vessels
+    table = run.path.table()
+    lead = np.empty(LEADER_SIZE)
+
+    def slot(i, t):
+        leader_state(table, table.shape[0], run.path.speed, t, lead)
+        return _implied(lead[:9], links.slots[i])
+
+    def fuse(i, t, held):
+        out = np.zeros(9)
+        w_sum, base = 0.0, 0.0
+        sources = []
+        if links.pin[i] > 0:
+            sources.append((links.pin[i], slot(i, t)))
+        for j, a, delta in links.senders[i]:
+            sources.append((a, _implied(held[j], delta)))
+        for k, (w, src) in enumerate(sources):
+            if k == 0:
+                base = src[2]
+            src = src.copy()
+            src[2] = base + _wrap(src[2] - base)
+            out += w * src
+            w_sum += w
+        return out / w_sum
+
+    c0, s0 = np.cos(run.eta0[:, 2]), np.sin(run.eta0[:, 2])
+    u, v = run.nu0[:, 0], run.nu0[:, 1]
+    x = np.concatenate([run.eta0, np.column_stack([c0 * u - s0 * v, s0 * u + c0 * v,
+                                                   run.nu0[:, 2]])], axis=1)  # fmt: skip
+    nref = np.zeros((n, 9))
+    etas, refs = np.empty((n_steps + 1, n, 3)), np.empty((n_steps + 1, n, 3))
+
+    def rhs(t, x, held):
+        dx = np.empty_like(x)
+        for i in range(n):
+            ref = fuse(i, t, held)
+            nref[i] = ref
+            e = x[i, :3] - ref[:3]
+            e[2] = _wrap(e[2])
+            dx[i, :3] = x[i, 3:]
+            dx[i, 3:] = ref[6:] - kp * e - kd * (x[i, 3:] - ref[3:6])
+        return dx
+
+    for k in range(n_steps + 1):
+        t = k * dt
+        held = np.concatenate([x, nref[:, 6:9]], axis=1)  # the messages sent at t_k
+        k1 = rhs(t, x, held)
+        etas[k], refs[k] = x[:, :3], nref[:, :3]
+        if k == n_steps:
+            break
+        k2 = rhs(t + dt / 2, x + dt / 2 * k1, held)
+        k3 = rhs(t + dt / 2, x + dt / 2 * k2, held)
+        k4 = rhs(t + dt, x + dt * k3, held)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return etas, refs
