@@ -693,3 +693,24 @@ def test_batch_equals_single_runs_on_a_turning_path():
     diff = np.abs(one.records[0] - batch.records[0])
     print(f"single vs batch of 8: records differ by up to {np.nanmax(diff):.3g}")
     assert np.array_equal(one.records[0], batch.records[0], equal_nan=True)
+
+
+def test_message_age_stays_within_delay_and_jitter():
+    """Delay 0.1 s plus jitter up to 0.2 s, messages every step, no loss: the oldest
+    message a vessel holds (the clearance channel's third value, after the first
+    arrivals) is never younger than the delay and never older than delay + jitter + dt
+    (every message sent before that has arrived, and the newest of them is held); the
+    jitter spreads it over that band."""
+    g = GRAPHS["ring6"]
+    xi0, v0 = _initial(6)
+    dt, delay, jitter = 0.01, 0.1, 0.2
+    opts = SimulationOptions(dt=dt, t_end=20.0, record_interval=dt)
+    res = simulate(di_run(xi0, v0, Consensus(g), Network(delay=delay, jitter=jitter, seed=2)),
+                   opts)  # fmt: skip
+    age = res.channel("clearance")[0, :, :, 2]
+    settled = age[res.time >= 1.0]
+    print(f"message age {settled.min():.3f} to {settled.max():.3f} s")
+    assert settled.min() >= delay - 1e-9
+    assert settled.max() <= delay + jitter + dt + 1e-9
+    assert settled.max() - settled.min() > 0.5 * jitter
+    assert _totals(res)["max_message_age"].max() <= delay + jitter + dt + 1e-9
