@@ -303,16 +303,18 @@ def _wrap(a):
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
-def replica_fleet(run, dt: float, n_steps: int, kp: float, kd: float):
+def replica_fleet(run, dt: float, n_steps: int, kp: float, kd: float, delay_steps: int = 0):
     """An independent simulation of a run of exact double integrators (earth frame, x, y,
     psi each obey eta'' = a) under the PD law a = eta_r'' - Kp e - Kd e', e = eta - eta_r
     (heading wrapped), with the fused reference of :mod:`shoal.guidance.formation`:
     vessel i's eta_r is the weighted mean of its slot behind the leader (b_i) and of
     :func:`_implied` (message of j, delta_ij) (a_ij), headings unwrapped around the first
-    source's. Messages every step, no delay: at the start of step n every vessel sends
-    its pose, velocity and the reference acceleration of its last evaluation (zeros before
-    the first), and the receivers hold them over the step. RK4. Returns (eta, eta_r) at
-    t_k = k dt, each (n_steps + 1, n, 3)."""
+    source's. Messages every step: at the start of step k every vessel sends its pose,
+    velocity and the reference acceleration of its last evaluation (zeros before the
+    first); they arrive ``delay_steps`` steps later and the receivers hold the newest
+    over each step. Before its first message arrives a sender is not heard; a vessel that
+    hears no one and is not pinned holds its initial pose (at rest). RK4. Returns (eta,
+    eta_r) at t_k = k dt, each (n_steps + 1, n, 3)."""
     from shoal.guidance.path import LEADER_SIZE, leader_state
 
     links = run.reference_links()
@@ -331,7 +333,10 @@ def replica_fleet(run, dt: float, n_steps: int, kp: float, kd: float):
         if links.pin[i] > 0:
             sources.append((links.pin[i], slot(i, t)))
         for j, a, delta in links.senders[i]:
-            sources.append((a, _implied(held[j], delta)))
+            if held is not None:
+                sources.append((a, _implied(held[j], delta)))
+        if not sources:
+            return np.concatenate([run.eta0[i], np.zeros(6)])
         for k, (w, src) in enumerate(sources):
             if k == 0:
                 base = src[2]
@@ -359,9 +364,11 @@ def replica_fleet(run, dt: float, n_steps: int, kp: float, kd: float):
             dx[i, 3:] = ref[6:] - kp * e - kd * (x[i, 3:] - ref[3:6])
         return dx
 
+    sent = []
     for k in range(n_steps + 1):
         t = k * dt
-        held = np.concatenate([x, nref[:, 6:9]], axis=1)  # the messages sent at t_k
+        sent.append(np.concatenate([x, nref[:, 6:9]], axis=1))  # the messages sent at t_k
+        held = sent[k - delay_steps] if k >= delay_steps else None
         k1 = rhs(t, x, held)
         etas[k], refs[k] = x[:, :3], nref[:, :3]
         if k == n_steps:

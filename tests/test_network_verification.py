@@ -26,8 +26,10 @@ from shoal import (
     CbarReading,
     Consensus,
     EventTrigger,
+    Follower,
     GilbertElliottLoss,
     Graph,
+    LeaderFollower,
     Network,
     NoObserver,
     Run,
@@ -443,28 +445,38 @@ def test_delay_margin_through_the_engine(factor, grows):
         assert err < 1e-6
 
 
-@pytest.mark.parametrize("name", ["ring4", "complete4"])
-def test_turning_fleet_against_an_independent_replica(name):
+COLUMN = LeaderFollower(tuple(Follower(i, i - 1, 4.0, math.pi) for i in (1, 2, 3)))
+"""A column behind vessel 0 (which tracks its slot): each follower 4 m behind the one
+before, on its heading (the l-psi law)."""
+
+
+@pytest.mark.parametrize(
+    ("name", "delay"),
+    [("ring4", 0), ("complete4", 0), ("column", 0), ("ring4", 0.25), ("column", 0.25)],
+)
+def test_turning_fleet_against_an_independent_replica(name, delay):
     """The whole fused reference (the offsets rotated by each sender's heading, its yaw
-    rate and feed-forward in the velocity and acceleration references, headings averaged)
-    on a circle, vessels starting off their slots in pose, heading and yaw rate: the
-    engine's poses and tracked references (eta_r) equal network_analysis.replica_fleet,
-    a NumPy re-implementation from formation.py's formulas, to RK4's rounding. The
+    rate and feed-forward in the velocity and acceleration references, headings averaged,
+    the l-psi law's tree, delayed messages and the station held before the first one) on
+    a circle, vessels starting off their slots in pose, heading and yaw rate: the engine's
+    poses and tracked references (eta_r) equal network_analysis.replica_fleet, a NumPy
+    re-implementation from formation.py's and network.py's words, to RK4's rounding. The
     double integrators are exact with the full Cbar reading (m11 = m22: C(nu) nu = M S(r)
     nu cancels)."""
-    g = Graph.named(name[:-1], 4)
+    law = COLUMN if name == "column" else Consensus(Graph.named(name[:-1], 4))
     xi0, v0 = _initial(4)
-    run = di_run(xi0, v0, Consensus(g))
+    run = di_run(xi0, v0, law, Network(delay=delay) if delay else None)
     eta0 = run.eta0.copy()
     eta0[:, 2] = [0.1, -0.2, 0.3, 0.05]  # rad, off the leader's heading 0
     run = replace(run, path=circle(center=(0.0, 30.0), radius=30.0), eta0=eta0,
                   nu0=run.nu0 + [0.0, 0.0, 0.05], cbar=CbarReading.FULL)  # fmt: skip
     dt, t_end = 0.01, 20.0
     res = simulate(run, SimulationOptions(dt=dt, t_end=t_end, record_interval=dt))
-    eta, ref = na.replica_fleet(run, dt, round(t_end / dt), KP, KD)
+    d = round(delay / dt)
+    eta, ref = na.replica_fleet(run, dt, round(t_end / dt), KP, KD, delay_steps=d)
     err_eta = np.abs(res.channel("eta")[0] - eta).max()
     err_ref = np.abs(res.channel("eta_r")[0] - ref).max()
-    print(f"{name}: engine - replica: eta {err_eta:.2e}, eta_r {err_ref:.2e} (m, rad)")
+    print(f"{name}, delay {delay}: engine - replica: eta {err_eta:.2e}, eta_r {err_ref:.2e}")
     assert err_eta < 1e-8 and err_ref < 1e-8
     assert np.abs(ref[:, :, 2] - res.channel("eta_d")[0, :, :, 2]).max() > 0.05  # it turned
 
