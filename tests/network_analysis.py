@@ -309,12 +309,14 @@ def replica_fleet(run, dt: float, n_steps: int, kp: float, kd: float, delay_step
     (heading wrapped), with the fused reference of :mod:`shoal.guidance.formation`:
     vessel i's eta_r is the weighted mean of its slot behind the leader (b_i) and of
     :func:`_implied` (message of j, delta_ij) (a_ij), headings unwrapped around the first
-    source's. Messages every step: at the start of step k every vessel sends its pose,
-    velocity and the reference acceleration of its last evaluation (zeros before the
-    first); they arrive ``delay_steps`` steps later and the receivers hold the newest
-    over each step. Before its first message arrives a sender is not heard; a vessel that
-    hears no one and is not pinned holds its initial pose (at rest). RK4. Returns (eta,
-    eta_r) at t_k = k dt, each (n_steps + 1, n, 3)."""
+    source's. Messages every step (:mod:`shoal.model.network`): at the start of step k
+    every vessel sends its measured position and velocity with the heading, yaw rate and
+    accelerations of its reference as last evaluated (its whole reference with
+    ``Consensus(share="reference")``; before the first evaluation the reference is its
+    slot, or its home pose at rest); they arrive ``delay_steps`` steps later and the
+    receivers hold the newest over each step. Before its first message arrives a sender
+    is not heard; a vessel that hears no one and is not pinned holds its initial pose (at
+    rest). RK4. Returns (eta, eta_r) at t_k = k dt, each (n_steps + 1, n, 3)."""
     from shoal.guidance.path import LEADER_SIZE, leader_state
 
     links = run.reference_links()
@@ -350,7 +352,8 @@ def replica_fleet(run, dt: float, n_steps: int, kp: float, kd: float, delay_step
     u, v = run.nu0[:, 0], run.nu0[:, 1]
     x = np.concatenate([run.eta0, np.column_stack([c0 * u - s0 * v, s0 * u + c0 * v,
                                                    run.nu0[:, 2]])], axis=1)  # fmt: skip
-    nref = np.zeros((n, 9))
+    share_reference = getattr(run.formation, "share", "state") == "reference"
+    nref = np.array([fuse(i, 0.0, None) for i in range(n)])
     etas, refs = np.empty((n_steps + 1, n, 3)), np.empty((n_steps + 1, n, 3))
 
     def rhs(t, x, held):
@@ -367,7 +370,10 @@ def replica_fleet(run, dt: float, n_steps: int, kp: float, kd: float, delay_step
     sent = []
     for k in range(n_steps + 1):
         t = k * dt
-        sent.append(np.concatenate([x, nref[:, 6:9]], axis=1))  # the messages sent at t_k
+        msg = nref.copy()  # the messages sent at t_k
+        if not share_reference:
+            msg[:, [0, 1, 3, 4]] = x[:, [0, 1, 3, 4]]  # measured position and velocity
+        sent.append(msg)
         held = sent[k - delay_steps] if k >= delay_steps else None
         k1 = rhs(t, x, held)
         etas[k], refs[k] = x[:, :3], nref[:, :3]

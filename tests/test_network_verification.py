@@ -455,10 +455,10 @@ before, on its heading (the l-psi law)."""
     [("ring4", 0), ("complete4", 0), ("column", 0), ("ring4", 0.25), ("column", 0.25)],
 )
 def test_turning_fleet_against_an_independent_replica(name, delay):
-    """The whole fused reference (the offsets rotated by each sender's heading, its yaw
-    rate and feed-forward in the velocity and acceleration references, headings averaged,
-    the l-psi law's tree, delayed messages and the station held before the first one) on
-    a circle, vessels starting off their slots in pose, heading and yaw rate: the engine's
+    """The whole fused reference (the offsets rotated by each sender's reference heading,
+    its yaw rate and feed-forward in the velocity and acceleration references, headings
+    averaged, the l-psi law's tree, delayed messages and the station held before the first
+    one) on a circle, vessels starting off their slots in pose, heading and yaw rate: the engine's
     poses and tracked references (eta_r) equal network_analysis.replica_fleet, a NumPy
     re-implementation from formation.py's and network.py's words, to RK4's rounding. The
     double integrators are exact with the full Cbar reading (m11 = m22: C(nu) nu = M S(r)
@@ -478,7 +478,9 @@ def test_turning_fleet_against_an_independent_replica(name, delay):
     err_ref = np.abs(res.channel("eta_r")[0] - ref).max()
     print(f"{name}, delay {delay}: engine - replica: eta {err_eta:.2e}, eta_r {err_ref:.2e}")
     assert err_eta < 1e-8 and err_ref < 1e-8
-    assert np.abs(ref[:, :, 2] - res.channel("eta_d")[0, :, :, 2]).max() > 0.05  # it turned
+    slots = res.channel("eta_d")[0]
+    assert np.ptp(slots[:, 0, 2]) > 0.5  # the leader turned (rad)
+    assert np.abs(ref[:, :, :2] - slots[:, :, :2]).max() > 0.5  # the messages mattered (m)
 
 
 def test_leader_only_graph_is_the_virtual_leader_bit_for_bit(paper_scenario):
@@ -514,7 +516,7 @@ def test_complete_graph_keeps_the_virtual_leader_formation(paper_scenario):
     formation as its equilibrium: on the paper's geometry with double integrators both
     end in their slots (on the last straight, after the arc's transient) within the
     hold's lag, and the consensus transient is slower (its common mode has mu = 1/3, so
-    s^2 + Kd/3 s + Kp/3: IAE measured 3.0, 2.4 and 2.0 x the virtual leader's)."""
+    s^2 + Kd/3 s + Kp/3: IAE measured 3.0, 2.3 and 2.0 x the virtual leader's)."""
     res = simulate(_paper_di_runs(paper_scenario), paper_scenario.options)
     assert not res.diverged.any()
     err = res.channel("eta_e")[:, :, :, :2]
@@ -532,20 +534,44 @@ def test_complete_graph_keeps_the_virtual_leader_formation(paper_scenario):
     assert np.all((ratio > 1.0) & (ratio < 4.0))
 
 
+def test_complete_graph_sharing_references_reproduces_the_virtual_leader(paper_scenario):
+    """3. On the paper scenario (SC-ESO, 100 pi s), the complete graph (every vessel
+    pinned, no delay) sharing references (Consensus(share="reference"): each message is
+    the sender's fused reference, so the fleet passes the leader's trajectory around)
+    reproduces the virtual leader: formation errors within 0.03 m of it over the whole run
+    (measured 0.021 m: each message is a step old while the slot moves on, a lag of
+    (I - W)^-1 w v dt / 2 = 0.01 m on the straights, more in the turn) and IAE within
+    0.5% (measured 0.15-0.30%)."""
+    base = paper_scenario.run_for(paper_scenario.schemes[0])
+    complete = Consensus(Graph.named("complete", 3), share="reference")
+    res = simulate([base, replace(base, formation=complete)], paper_scenario.options)
+    assert not res.diverged.any()
+    err = res.channel("eta_e")[:, :, :, :2]
+    diff = np.abs(err[1] - err[0]).max()
+    iae = res.accumulators[:, :, METRIC_FIELDS.index("iae_pos")]
+    rel = np.abs(iae[1] - iae[0]) / iae[0]
+    size = np.abs(err[0]).max()
+    print(f"complete (references) vs virtual leader: eta_e within {diff:.4f} m of it "
+          f"(errors up to {size:.1f} m), IAE relative {np.round(rel, 4)}")  # fmt: skip
+    assert 1e-4 < diff < 0.03  # not the same numbers, but the same formation
+    assert rel.max() < 0.005
+
+
 @pytest.mark.xfail(
     strict=True,
-    reason="on the paper scenario (CyberShip II, SC-ESO, clipped actuators) the complete "
-    "graph loses the formation (eta_e ~630 m after 50 s, IAE 65-120 x the virtual "
-    "leader's; PD + ESO diverges too) while the reference is computed as specified "
-    "(test_turning_fleet_against_an_independent_replica) and double integrators keep "
-    "it (test_complete_graph_keeps_...): most likely the law as contracted, offsets "
-    "rotated by each sender's measured heading coupling yaw into the sway references "
-    "over 5-10 m lever arms (with zero offsets or a stiffer yaw loop PD keeps it); "
-    "for the lead to decide",
+    reason="with share='state' (the default) the complete graph loses the formation on the "
+    "paper scenario (CyberShip II, SC-ESO, clipped actuators): eta_e ~1.3 km after 150 s, "
+    "IAE 40-170 x the virtual leader's. The reference is computed as specified "
+    "(test_turning_fleet_against_an_independent_replica), double integrators keep the "
+    "formation (test_complete_graph_keeps_the_virtual_leader_formation) and so does the "
+    "example PD + ESO on the same scenario (1.5 m late, IAE 1.2-1.5 x): SC-ESO's "
+    "tracking dynamics inside the consensus loop, as Consensus's docstring warns; for "
+    "the lead to decide whether a shipped scenario may use it",
 )
-def test_complete_graph_matches_the_virtual_leader_on_the_paper_scenario(paper_scenario):
-    """3. As asked: the complete graph's formation errors and IAE on the paper scenario
-    (SC-ESO) match the virtual leader's (after 50 s within 0.05 m; IAE within 20%)."""
+def test_complete_graph_sharing_states_matches_the_virtual_leader(paper_scenario):
+    """3. As first asked: the complete graph with the default share="state" on the paper
+    scenario (SC-ESO) keeps the virtual leader's formation (after 50 s within 0.05 m; IAE
+    within 20%)."""
     base = paper_scenario.run_for(paper_scenario.schemes[0])
     runs = [base, replace(base, formation=Consensus(Graph.named("complete", 3)))]
     res = simulate(runs, paper_scenario.options)
@@ -555,7 +581,7 @@ def test_complete_graph_matches_the_virtual_leader_on_the_paper_scenario(paper_s
     diff = np.abs(err[1, late] - err[0, late]).max()
     iae = res.accumulators[:, :, METRIC_FIELDS.index("iae_pos")]
     rel = np.abs(iae[1] - iae[0]) / iae[0]
-    print(f"complete vs virtual leader after 50 s: {diff:.3e} m; IAE relative {rel}")
+    print(f"complete (states) vs virtual leader after 50 s: {diff:.3e} m; IAE relative {rel}")
     assert diff < 0.05 and rel.max() < 0.2
 
 
@@ -679,20 +705,12 @@ def test_network_is_deterministic():
     assert same(batch.accumulators[0], a1.accumulators[0])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="engine bug: the network kernel's scratch (kernel._fleet_work, whose scr[9] "
-    "holds each vessel's last fused reference, zeros) is rebuilt at every kernel call, "
-    "and simulate() advances a batch in chunks of steps whose length depends on the "
-    "runs per thread (simulation._chunk_steps); so the first message of each chunk "
-    "carries a zero feed-forward eta_r_ddot, and on a turning path a run's numbers "
-    "depend on the batch it is in (1 cm, 0.5 N here, from the first record after the "
-    "chunk boundary)",
-)
 def test_batch_equals_single_runs_on_a_turning_path():
     """6. On a circle (the feed-forward in the messages is not 0) a batch of eight copies
     on one thread gives the single run's records bit for bit, although the engine splits
-    the batch's steps into chunks and the single run's not."""
+    the batch's steps into chunks and the single run's not (a regression test: the fused
+    reference once lived in per-call scratch, so the first message of each chunk carried
+    a zero feed-forward and the numbers depended on the batch, by 1 cm and 0.5 N here)."""
     from shoal.engine.simulation import _chunk_steps
 
     xi0, v0 = _initial(4)
