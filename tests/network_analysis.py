@@ -314,9 +314,10 @@ def replica_fleet(run, dt: float, n_steps: int, kp: float, kd: float, delay_step
     accelerations of its reference as last evaluated (its whole reference with
     ``Consensus(share="reference")``; before the first evaluation the reference is its
     slot, or its home pose at rest); they arrive ``delay_steps`` steps later and the
-    receivers hold the newest over each step. Before its first message arrives a sender
-    is not heard; a vessel that hears no one and is not pinned holds its initial pose (at
-    rest). RK4. Returns (eta, eta_r) at t_k = k dt, each (n_steps + 1, n, 3)."""
+    receivers hold the newest over each step, moved on by its age at constant
+    acceleration where the run's network predicts. Before its first message arrives a
+    sender is not heard; a vessel that hears no one and is not pinned holds its initial
+    pose (at rest). RK4. Returns (eta, eta_r) at t_k = k dt, each (n_steps + 1, n, 3)."""
     from shoal.guidance.path import LEADER_SIZE, leader_state
 
     links = run.reference_links()
@@ -328,7 +329,15 @@ def replica_fleet(run, dt: float, n_steps: int, kp: float, kd: float, delay_step
         leader_state(table, table.shape[0], run.path.speed, t, lead)
         return _implied(lead[:9], links.slots[i])
 
-    def fuse(i, t, held):
+    predict = run.network is not None and getattr(run.network, "predict", False)
+
+    def moved_on(msg, age):
+        if not predict:
+            return msg
+        pos, vel, acc = msg[:3], msg[3:6], msg[6:9]
+        return np.concatenate([pos + age * vel + 0.5 * age * age * acc, vel + age * acc, acc])
+
+    def fuse(i, t, held, age=0.0):
         out = np.zeros(9)
         w_sum, base = 0.0, 0.0
         sources = []
@@ -336,7 +345,7 @@ def replica_fleet(run, dt: float, n_steps: int, kp: float, kd: float, delay_step
             sources.append((links.pin[i], slot(i, t)))
         for j, a, delta in links.senders[i]:
             if held is not None:
-                sources.append((a, _implied(held[j], delta)))
+                sources.append((a, _implied(moved_on(held[j], age), delta)))
         if not sources:
             return np.concatenate([run.eta0[i], np.zeros(6)])
         for k, (w, src) in enumerate(sources):
@@ -356,10 +365,10 @@ def replica_fleet(run, dt: float, n_steps: int, kp: float, kd: float, delay_step
     nref = np.array([fuse(i, 0.0, None) for i in range(n)])
     etas, refs = np.empty((n_steps + 1, n, 3)), np.empty((n_steps + 1, n, 3))
 
-    def rhs(t, x, held):
+    def rhs(t, x, held, t_sent):
         dx = np.empty_like(x)
         for i in range(n):
-            ref = fuse(i, t, held)
+            ref = fuse(i, t, held, t - t_sent)
             nref[i] = ref
             e = x[i, :3] - ref[:3]
             e[2] = _wrap(e[2])
@@ -375,12 +384,13 @@ def replica_fleet(run, dt: float, n_steps: int, kp: float, kd: float, delay_step
             msg[:, [0, 1, 3, 4]] = x[:, [0, 1, 3, 4]]  # measured position and velocity
         sent.append(msg)
         held = sent[k - delay_steps] if k >= delay_steps else None
-        k1 = rhs(t, x, held)
+        t_sent = (k - delay_steps) * dt
+        k1 = rhs(t, x, held, t_sent)
         etas[k], refs[k] = x[:, :3], nref[:, :3]
         if k == n_steps:
             break
-        k2 = rhs(t + dt / 2, x + dt / 2 * k1, held)
-        k3 = rhs(t + dt / 2, x + dt / 2 * k2, held)
-        k4 = rhs(t + dt, x + dt * k3, held)
+        k2 = rhs(t + dt / 2, x + dt / 2 * k1, held, t_sent)
+        k3 = rhs(t + dt / 2, x + dt / 2 * k2, held, t_sent)
+        k4 = rhs(t + dt, x + dt * k3, held, t_sent)
         x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return etas, refs

@@ -451,21 +451,23 @@ before, on its heading (the l-psi law)."""
 
 
 @pytest.mark.parametrize(
-    ("name", "delay"),
-    [("ring4", 0), ("complete4", 0), ("column", 0), ("ring4", 0.25), ("column", 0.25)],
-)
-def test_turning_fleet_against_an_independent_replica(name, delay):
+    ("name", "delay", "predict"),
+    [("ring4", 0, False), ("complete4", 0, False), ("column", 0, False),
+     ("ring4", 0.25, False), ("column", 0.25, False), ("ring4", 0.25, True)],
+)  # fmt: skip
+def test_turning_fleet_against_an_independent_replica(name, delay, predict):
     """The whole fused reference (the offsets rotated by each sender's reference heading,
     its yaw rate and feed-forward in the velocity and acceleration references, headings
     averaged, the l-psi law's tree, delayed messages and the station held before the first
-    one) on a circle, vessels starting off their slots in pose, heading and yaw rate: the engine's
-    poses and tracked references (eta_r) equal network_analysis.replica_fleet, a NumPy
+    one, a held message moved on by its age where the network predicts) on a circle,
+    vessels starting off their slots in pose, heading and yaw rate: the engine's poses and
+    tracked references (eta_r) equal network_analysis.replica_fleet, a NumPy
     re-implementation from formation.py's and network.py's words, to RK4's rounding. The
     double integrators are exact with the full Cbar reading (m11 = m22: C(nu) nu = M S(r)
     nu cancels)."""
     law = COLUMN if name == "column" else Consensus(Graph.named(name[:-1], 4))
     xi0, v0 = _initial(4)
-    run = di_run(xi0, v0, law, Network(delay=delay) if delay else None)
+    run = di_run(xi0, v0, law, Network(delay=delay, predict=predict) if delay else None)
     eta0 = run.eta0.copy()
     eta0[:, 2] = [0.1, -0.2, 0.3, 0.05]  # rad, off the leader's heading 0
     run = replace(run, path=circle(center=(0.0, 30.0), radius=30.0), eta0=eta0,
@@ -476,7 +478,8 @@ def test_turning_fleet_against_an_independent_replica(name, delay):
     eta, ref = na.replica_fleet(run, dt, round(t_end / dt), KP, KD, delay_steps=d)
     err_eta = np.abs(res.channel("eta")[0] - eta).max()
     err_ref = np.abs(res.channel("eta_r")[0] - ref).max()
-    print(f"{name}, delay {delay}: engine - replica: eta {err_eta:.2e}, eta_r {err_ref:.2e}")
+    print(f"{name}, delay {delay}, predict {predict}: engine - replica: eta {err_eta:.2e}, "
+          f"eta_r {err_ref:.2e}")  # fmt: skip
     assert err_eta < 1e-8 and err_ref < 1e-8
     slots = res.channel("eta_d")[0]
     assert np.ptp(slots[:, 0, 2]) > 0.5  # the leader turned (rad)
