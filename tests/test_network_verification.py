@@ -445,6 +445,30 @@ def test_delay_margin_through_the_engine(factor, grows):
         assert err < 1e-6
 
 
+@pytest.mark.parametrize("factor", [1.1, 3.0])
+def test_sharing_references_has_no_delay_margin(factor):
+    """2'. With Consensus(share="reference") the pair passes references around, not its
+    errors: r_i = (slot_i + r_j(t - tau) + delta) / 2 is a contraction (spectral radius
+    of W = 1/2), so beyond the state-sharing margin tau* the error still decays at the
+    PD's own rate (y axis: xi'' + Kd xi' + Kp xi = 0, decay rate Kd / 2 = 0.1 1/s), and
+    along the path the fleet settles a constant lag behind: r - slot = -v tau W (I - W)^-1
+    1 = -v tau (tau rounded up to a step, plus up to a step of hold)."""
+    tau, _ = na.delay_margin(DELAY_KP, DELAY_KD, [0.5, -0.5])
+    dt, delay = 0.005, factor * tau
+    law = Consensus(PAIR, share="reference")
+    xi0 = np.array([[0.0, 1.0], [0.0, -0.5]])
+    run = di_run(xi0, np.zeros((2, 2)), law, Network(delay=delay), kp=DELAY_KP, kd=DELAY_KD)
+    res = simulate(run, SimulationOptions(dt=dt, t_end=120.0, record_interval=0.05))
+    xi = res.channel("eta_e")[0]
+    t = res.time
+    rate = na.envelope_rate(t, xi[:, 0, 1] - xi[:, 1, 1], 20.0, 100.0)
+    print(f"delay {factor} tau*: y decays at {rate:.4f} 1/s; x settles at {xi[-1, :, 0]} m")
+    assert rate == pytest.approx(-DELAY_KD / 2, rel=0.02)
+    steps = math.ceil(delay / dt - 1e-9)
+    lag = -LEAD_SPEED * steps * dt
+    assert np.all(np.abs(xi[-1, :, 0] - lag) <= LEAD_SPEED * dt + 1e-6)
+
+
 COLUMN = LeaderFollower(tuple(Follower(i, i - 1, 4.0, math.pi) for i in (1, 2, 3)))
 """A column behind vessel 0 (which tracks its slot): each follower 4 m behind the one
 before, on its heading (the l-psi law)."""
