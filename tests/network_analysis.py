@@ -112,14 +112,17 @@ def _step_maps(n: int, kp: float, kd: float, dt: float):
 
 
 def sampled_solution(
-    graph, kp, kd, xi0, xi_dot0, dt, n_steps, delay_steps=0, lead_speed=0.0
+    graph, kp, kd, xi0, xi_dot0, dt, n_steps, delay_steps=0, lead_speed=0.0, every=1
 ) -> np.ndarray:
     """xi at t_k = k dt, k = 0..n_steps ((n_steps + 1, n)) of one axis when each vessel
     holds its neighbours' messages over a step (zero-order hold): over [t_k, t_k + dt] the
-    neighbour terms are W (Kp xi(t_m) + Kd xi'(t_m)) with m = k - delay_steps, the newest
-    message delivered by t_k. Until the first message is delivered (k < delay_steps) a
-    vessel hears only the leader (its W row is 0 and it tracks its slot), as the network's
-    docstring says. Exact for the held inputs (no integration error).
+    neighbour terms are W (Kp xi(t_m) + Kd xi'(t_m)), t_m the send time of the newest
+    message delivered by t_k: messages are sent every ``every`` steps (the network's rate)
+    and arrive ``delay_steps`` steps later, so m = ((k - delay_steps) // every) every.
+    Until the first message is delivered (k < delay_steps) a pinned vessel hears only the
+    leader (its W row is 0: it tracks its slot) and one that is not holds its station (its
+    initial pose, at rest: e = xi - xi0 + v t), as the network's docstring says. Exact for
+    the held inputs (no integration error).
 
     ``lead_speed`` (m/s) is the leader's speed along this axis (a straight path): a held
     message is a pose of the past while the slot moves on, so the reference error gains
@@ -131,16 +134,21 @@ def sampled_solution(
     bh[n:, :n] = kp * w
     bh[n:, n:] = kd * w
     ramp = np.concatenate([np.zeros(n), -kp * w.sum(axis=1) * lead_speed])
+    home = (graph.pinning() <= 0).astype(float)  # the vessels that hold station at first
+    home_ramp = np.concatenate([np.zeros(n), home * kp * lead_speed])
     zs = np.empty((n_steps + 1, 2 * n))
     zs[0] = np.concatenate([np.asarray(xi0, float), np.asarray(xi_dot0, float)])
     for k in range(n_steps):
-        m = k - delay_steps
-        if m >= 0:
-            # the ramp starts at the message's age at t_k: delay_steps dt
-            u0 = bh @ zs[m] + ramp * (delay_steps * dt)
+        if k >= delay_steps:
+            m = (k - delay_steps) // every * every
+            # the ramp starts at the message's age at t_k
+            u0 = bh @ zs[m] + ramp * ((k - m) * dt)
             zs[k + 1] = phi @ zs[k] + gamma @ u0 + gamma2 @ ramp
         else:
-            zs[k + 1] = phi @ zs[k]
+            # a' = -Kp xi - Kd xi' (in Phi) + Kp (xi0 - v t) - Kd v for those holding station
+            u0 = np.concatenate([np.zeros(n), home * kp * (zs[0, :n] - lead_speed * k * dt)
+                                 - home * kd * lead_speed])  # fmt: skip
+            zs[k + 1] = phi @ zs[k] + gamma @ u0 + gamma2 @ (-home_ramp)
     return zs[:, :n]
 
 

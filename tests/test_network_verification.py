@@ -221,10 +221,11 @@ def test_markov_loss_std_of_independent_losses_is_binomial():
 
 
 def test_sampled_solution_with_a_moving_leader_against_absolute_coordinates():
-    """The ramp term (a held message is a pose of the past while the slot moves on)
-    against a brute-force integration of the positions themselves: leader p_t = v t, each
-    vessel's reference fused from its slot and the held (p_j + eps_i - eps_j), RK4 with
-    20 substeps per hold step."""
+    """The ramp term (a held message is a pose of the past while the slot moves on) and
+    the station held before the first message against a brute-force integration of the
+    positions themselves: leader p_t = v t, each vessel's reference fused from its slot
+    and the held (p_j + eps_i - eps_j) (before any: its slot if pinned, else its initial
+    position at rest), RK4 with 20 substeps per hold step."""
     g = GRAPHS["random5"]
     n, dt, v, steps = g.n, 0.05, 0.7, 200
     rng = np.random.default_rng(9)
@@ -241,8 +242,10 @@ def test_sampled_solution_with_a_moving_leader_against_absolute_coordinates():
             held = hist[m] if m >= 0 else None
 
             def acc(t, p, pd, held=held):
-                if held is None:  # no message yet: the slot alone
-                    ref, ref_d = v * t + eps, np.full(n, v)
+                if held is None:  # no message yet: the slot, or the station held
+                    pinned = b > 0
+                    ref = np.where(pinned, v * t + eps, eps + xi0)
+                    ref_d = np.where(pinned, v, 0.0)
                 else:
                     implied = held[0][None, :] + eps[:, None] - eps[None, :]  # [i, j]
                     ref = (b * (v * t + eps) + (a * implied).sum(1)) / total
@@ -378,6 +381,28 @@ def test_consensus_follows_the_modal_solution(name):
     # damped); first order in dt (test_sampled_solution_converges_...)
     assert err < 0.03
     assert np.all(xi[:, :, 2] == 0)
+
+
+@pytest.mark.parametrize(("rate", "delay"), [(4.0, 0.0), (10.0, 0.13)])
+def test_message_rate_holds_each_message_through_the_dynamics(rate, delay):
+    """1'. Messages at a rate (4 Hz: every 25 steps of 0.01 s; 10 Hz with a 0.13 s delay):
+    the engine's slot errors equal the held model with each message held until the next
+    one arrives, on both axes (x with the leader's ramp, which now grows over a tick)."""
+    g = GRAPHS["random5"]
+    xi0, v0 = _initial(g.n)
+    dt, t_end = 0.01, 30.0
+    opts = SimulationOptions(dt=dt, t_end=t_end, record_interval=dt)
+    res = simulate(di_run(xi0, v0, Consensus(g), Network(rate=rate, delay=delay)), opts)
+    xi = res.channel("eta_e")[0]
+    every, d = round(1 / (rate * dt)), math.ceil(delay / dt - 1e-9)
+    for axis, speed in ((0, LEAD_SPEED), (1, 0.0)):
+        model = na.sampled_solution(g, KP, KD, xi0[:, axis], v0[:, axis], dt, opts.n_steps,
+                                    delay_steps=d, lead_speed=speed, every=every)  # fmt: skip
+        err = np.abs(xi[:, :, axis] - model).max()
+        print(f"{rate} Hz, delay {delay}: axis {axis}: engine - held model {err:.2e} m")
+        assert err < 1e-6
+    sent = _totals(res)["messages_sent"]
+    assert np.all(sent == opts.n_steps // every + 1)  # one at every tick, t = 0 included
 
 
 @pytest.mark.parametrize("name", ["ring6", "random5"])
