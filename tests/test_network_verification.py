@@ -657,7 +657,7 @@ def test_event_triggering_sends_less_and_keeps_its_bound():
     nets = [Network()] + [Network(trigger=EventTrigger(position=th)) for th in THRESHOLDS]
     res = simulate([di_run(xi0, v0, Consensus(CHAIN), net) for net in nets], opts)
     assert not res.diverged.any()
-    sent = [_totals(res, k)["messages_sent"].sum() for k in range(len(nets))]
+    sent = [int(_totals(res, k)["messages_sent"].sum()) for k in range(len(nets))]
     print(f"messages sent: periodic {sent[0]:.0f}, thresholds {THRESHOLDS}: {sent[1:]}")
     assert sent[0] >= 3 * opts.n_steps  # every vessel at every step (3 senders)
     assert all(a >= b for a, b in zip(sent[1:], sent[2:], strict=False))
