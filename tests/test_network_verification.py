@@ -796,3 +796,40 @@ def test_message_age_stays_within_delay_and_jitter():
     assert settled.max() <= delay + jitter + dt + 1e-9
     assert settled.max() - settled.min() > 0.5 * jitter
     assert _totals(res)["max_message_age"].max() <= delay + jitter + dt + 1e-9
+
+
+def test_shipped_obstacle_scenario_keeps_clear():
+    """Avoidance in the shipped scenarios/paper-obstacles.toml (four schemes, 100 pi s):
+    from the recorded positions (independent of the engine's own clearance totals) every
+    vessel stays more than the safety radius (1 m) from each obstacle's edge and from
+    every other vessel; the engine's totals agree (no time below the safety radius, no
+    collision, its least obstacle clearance, taken at every step, at most the recorded
+    one and within a record's travel of it); and the file's own claim holds (at least
+    2.26 m from an obstacle's edge, 3.1 m from the others)."""
+    from shoal import run_scenario
+    from shoal.scenario.bundled import bundled_path
+    from shoal.scenario.files import load_scenario
+
+    scen = load_scenario(bundled_path("paper-obstacles"))
+    res = run_scenario(scen)
+    assert not res.diverged.any()
+    av = res.runs[0].avoidance
+    xy = res.channel("eta")[..., :2]  # (runs, records, vessels, 2)
+    edge = np.min(
+        [np.linalg.norm(xy - [o.x, o.y], axis=-1) - o.radius for o in av.obstacles], axis=0
+    )  # (runs, records, vessels)
+    n = xy.shape[2]
+    apart = np.min(
+        [np.linalg.norm(xy[:, :, i] - xy[:, :, j], axis=-1) for i in range(n)
+         for j in range(i + 1, n)], axis=0,
+    )  # fmt: skip
+    print(f"least obstacle-edge clearance per scheme {edge.min(axis=(1, 2)).round(3)} m, "
+          f"least distance between vessels {apart.min(axis=1).round(3)} m")  # fmt: skip
+    assert edge.min() > av.safety_radius and apart.min() > av.safety_radius
+    assert edge.min() >= 2.26 - 5e-3 and apart.min() >= 3.1 - 5e-2  # the file's words
+    tot = {f: res.network[:, :, k] for k, f in enumerate(NETWORK_METRIC_FIELDS)}
+    assert np.all(tot["time_below_safety"] == 0) and np.all(tot["collisions"] == 0)
+    recorded = edge.min(axis=1)  # (runs, vessels)
+    step = res.options.record_interval * 2.0  # the most a vessel moves between records (m)
+    assert np.all(tot["min_obstacle_clearance"] <= recorded + 1e-9)
+    assert np.all(tot["min_obstacle_clearance"] > recorded - step)
