@@ -402,7 +402,10 @@ def test_message_rate_holds_each_message_through_the_dynamics(rate, delay):
         print(f"{rate} Hz, delay {delay}: axis {axis}: engine - held model {err:.2e} m")
         assert err < 1e-6
     sent = _totals(res)["messages_sent"]
-    assert np.all(sent == opts.n_steps // every + 1)  # one at every tick, t = 0 included
+    heard = g.adjacency().any(axis=0)  # a vessel that no one hears sends nothing
+    assert heard.any()
+    assert np.all(sent[heard] == opts.n_steps // every + 1)  # one at every tick, t = 0 too
+    assert np.all(sent[~heard] == 0)
 
 
 @pytest.mark.parametrize("name", ["ring6", "random5"])
@@ -659,7 +662,8 @@ def test_event_triggering_sends_less_and_keeps_its_bound():
     assert not res.diverged.any()
     sent = [int(_totals(res, k)["messages_sent"].sum()) for k in range(len(nets))]
     print(f"messages sent: periodic {sent[0]:.0f}, thresholds {THRESHOLDS}: {sent[1:]}")
-    assert sent[0] >= 3 * opts.n_steps  # every vessel at every step (3 senders)
+    # vessels 0 and 1 at every step (vessel 2, the end of the chain, has no one to tell)
+    assert sent[0] == 2 * (opts.n_steps + 1)
     assert all(a >= b for a, b in zip(sent[1:], sent[2:], strict=False))
     assert sent[1] < sent[0] and sent[-1] < sent[1] / 10
     eps = res.runs[0].offsets
