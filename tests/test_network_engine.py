@@ -131,3 +131,29 @@ def test_leader_edges_only_is_the_virtual_leader_bit_for_bit():
     np.testing.assert_array_equal(b.records[..., : a.records.shape[-1]], a.records)
     np.testing.assert_array_equal(b.accumulators, a.accumulators)
     np.testing.assert_array_equal(b.channel("eta_r"), a.channel("eta_d"))
+
+
+def test_a_links_own_delay_and_loss_apply_to_that_link_only():
+    """Link(0 -> 1) with its own delay (3 steps) and total loss of the other way round
+    (Bernoulli 0.999...): vessel 1 holds vessel 0's x from 3 steps ago, bit for bit, while
+    the network's delay (7 steps) stays on the link 1 -> 0, which loses nearly every
+    message."""
+    from shoal.model.network import Link
+
+    dt = 0.01
+    opts = SimulationOptions(dt=dt, t_end=1.0, record_interval=dt, transient=0.0)
+    net = Network(
+        delay=7 * dt, links=(Link(0, 1, delay=3 * dt), Link(1, 0, loss=BernoulliLoss(0.999)))
+    )
+    res = simulate(_two(net), opts)
+    tau_c = res.channel("tau_c")[0]
+    x = res.channel("eta")[0][:, :, 0]
+    np.testing.assert_array_equal(tau_c[3:, 1, 0], 1e-3 * x[:-3, 0])
+    lost = res.network_total("messages_lost")[0]
+    got = res.network_total("messages_received")[0]
+    assert lost[1] == 0 and got[1] == len(res.time) - 3
+    assert lost[0] >= 0.99 * (len(res.time) - 7) and got[0] <= 3
+    # a link the graph does not have is refused, naming the links it has
+    lonely = Graph(2, ((LEADER, 0, 1.0), (LEADER, 1, 1.0), (0, 1, 1.0)))
+    with pytest.raises(ValueError, match="does not hear vessel 1"):
+        _two(Network(links=(Link(1, 0, delay=0.1),)), graph=lonely)

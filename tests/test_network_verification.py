@@ -620,8 +620,8 @@ def test_complete_graph_sharing_references_reproduces_the_virtual_leader(paper_s
     "(test_turning_fleet_against_an_independent_replica), double integrators keep the "
     "formation (test_complete_graph_keeps_the_virtual_leader_formation) and so does the "
     "example PD + ESO on the same scenario (1.5 m late, IAE 1.2-1.5 x): SC-ESO's "
-    "tracking dynamics inside the consensus loop, as Consensus's docstring warns; for "
-    "the lead to decide whether a shipped scenario may use it",
+    "tracking dynamics inside the consensus loop, as Consensus's docstring warns; "
+    "share='reference' reproduces the virtual leader there (the test below)",
 )
 def test_complete_graph_sharing_states_matches_the_virtual_leader(paper_scenario):
     """3. As first asked: the complete graph with the default share="state" on the paper

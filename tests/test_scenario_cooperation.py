@@ -341,7 +341,34 @@ BAD = [
      "avoidance.obstacles.1", "vessel 2 starts inside this obstacle"),
     ({"avoidance": AVOID | {"vessels": False, "obstacles": []}}, "avoidance.vessels",
      "nothing repels"),
+    ({"formation": {"law": "consensus", "topology": "chain"},
+      "network": NETWORK | {"links": [{"sender": 1, "receiver": 3, "delay": "1 s"}]}},
+     "network.links.1", "vessel 3 does not hear vessel 1"),
+    ({"formation": RING, "network": NETWORK | {"links": [{"sender": 1, "receiver": 2,
+                                                          "loss": 1.5}]}},
+     "network.links.1.loss", "expected a number < 1"),
+    ({"formation": RING, "network": NETWORK | {"links": [{"sender": 1, "receiver": 2,
+                                                          "delay": "30 s"}]}},
+     "network.links.1.delay", "below t_end"),
+    ({"formation": RING | {"share": "everything"}}, "formation.share", "'state' or 'reference'"),
+    ({"formation": {"law": "leader-follower", "share": "reference", "followers": [
+        {"vessel": 2, "leader": 1, "distance": "5 m", "bearing": "-90 deg"},
+        {"vessel": 3, "leader": 1, "distance": "5 m", "bearing": "90 deg"}]}},
+     "formation.share", "applies to law = 'consensus'"),
 ]  # fmt: skip
+
+
+def test_a_links_own_settings_resolve_and_the_others_keep_the_networks():
+    ge = {"model": "gilbert-elliott", "p_good_bad": 0.1, "p_bad_good": 0.5}
+    links = [{"sender": 2, "receiver": 1, "delay": "1 s", "loss": ge},
+             {"sender": 3, "receiver": 2, "jitter": "0.1 s"}]  # fmt: skip
+    sc = _load(_with(formation=RING, network=NETWORK | {"links": links}))
+    net = sc.network
+    assert net.links[0].sender == 1 and net.links[0].receiver == 0
+    assert net.link(1, 0) == (1.0, 0.05, GilbertElliottLoss(0.1, 0.5))
+    assert net.link(2, 1) == (0.2, 0.1, BernoulliLoss(0.1))
+    assert net.link(0, 1) == (0.2, 0.05, BernoulliLoss(0.1))
+    assert math.isclose(net.longest_delay, 1.05)
 
 
 @pytest.mark.parametrize("sections, field, words", BAD, ids=[b[1] for b in BAD])

@@ -60,7 +60,7 @@ _LAZY = {
     "Follower": "guidance.formation", "Consensus": "guidance.formation",
     "Graph": "guidance.graph", "LEADER": "guidance.graph",
     "Network": "model.network", "BernoulliLoss": "model.network",
-    "GilbertElliottLoss": "model.network", "EventTrigger": "model.network",
+    "GilbertElliottLoss": "model.network", "EventTrigger": "model.network", "Link": "model.network",
     "Avoidance": "guidance.avoidance", "Obstacle": "guidance.avoidance",
 }  # fmt: skip
 

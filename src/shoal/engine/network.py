@@ -11,9 +11,9 @@ avoidance's parameters, its counters; then, at the offsets stored in the row its
   time, then 11 values in the layout of :func:`shoal.guidance.path.leader_state`: eta,
   eta_dot, the feed-forward eta_ddot, cos psi, sin psi), so that every receiver reads it;
 - one block per link into vessel i (``LINK_SIZE`` each): sender, weight, offset delta
-  (3), the Gilbert-Elliott state, the message held (``NM``: its send time, -1 before the
-  first), and the arrival time of each message in the sender's ring (inf: lost, or
-  already taken).
+  (3), the Gilbert-Elliott state, the link's delay, jitter and loss model, the message
+  held (``NM``: its send time, -1 before the first), and the arrival time of each message
+  in the sender's ring (inf: lost, or already taken).
 
 See :mod:`shoal.model.network` for the semantics and :mod:`shoal.guidance.formation` for
 the fused reference.
@@ -35,8 +35,7 @@ from shoal.model.network import BernoulliLoss, GilbertElliottLoss
 __all__ = ["pack_network", "NM", "LINK_SIZE"]
 
 NM = 12  # a message: send time, then the leader_state layout (11)
-N_PIN, N_NIN, N_EVERY, N_DELAY, N_JITTER = 0, 1, 2, 3, 4
-N_LOSS, N_P, N_GB, N_BG, N_LG, N_LB = 5, 6, 7, 8, 9, 10
+N_PIN, N_NIN, N_EVERY = 0, 1, 2  # 3-10: unused (the links' settings are in their blocks)
 N_TRIG, N_TPOS, N_TPSI, N_TVEL = 11, 12, 13, 14
 N_RING, N_KEYLO, N_KEYHI = 15, 16, 17
 N_SENT, N_RECV, N_LOST, N_K = 18, 19, 20, 21
@@ -51,7 +50,10 @@ N_PREDICT = 56  # 1: a message held is extrapolated by its age before it is used
 N_DAMP = 57  # the avoidance's damping of the approach speed (N s/m)
 N_NOUT = 58  # how many vessels hear this one (0: it sends nothing)
 N_OBS = 59  # obstacles start here
-L_SEND, L_A, L_DELTA, L_GE, L_HELD = 0, 1, 2, 5, 6
+L_SEND, L_A, L_DELTA, L_GE = 0, 1, 2, 5
+# the link's own delay, jitter and loss model (the network's, or its Link's)
+L_DELAY, L_JITTER, L_LOSS, L_P, L_GB, L_BG, L_LG, L_LB = 6, 7, 8, 9, 10, 11, 12, 13
+L_HELD = 14
 L_ARR = L_HELD + NM
 _HEADER = N_OBS
 
@@ -67,7 +69,7 @@ def _ring_length(net, dt: float, every: int) -> int:
     """Messages a sender keeps: enough that none is overwritten before it arrives."""
     if net is None:
         return 2
-    longest = (net.delay + net.jitter) / (every * dt)
+    longest = net.longest_delay / (every * dt)
     return int(math.ceil(longest)) + 2
 
 
@@ -117,17 +119,6 @@ def pack_network(grp, options) -> np.ndarray:
             row[N_SHARE] = 1.0 if getattr(r.formation, "share", "state") == "reference" else 0.0
             if net is not None:
                 row[N_PREDICT] = 1.0 if net.predict else 0.0
-                row[N_DELAY] = net.delay
-                row[N_JITTER] = net.jitter
-                if isinstance(net.loss, BernoulliLoss):
-                    row[N_LOSS] = 1
-                    row[N_P] = net.loss.p
-                elif isinstance(net.loss, GilbertElliottLoss):
-                    g = net.loss
-                    row[N_LOSS] = 2
-                    row[N_P] = g.bad_fraction
-                    row[N_GB], row[N_BG] = g.p_good_bad, g.p_bad_good
-                    row[N_LG], row[N_LB] = g.loss_good, g.loss_bad
                 if net.trigger is not None:
                     t = net.trigger
                     row[N_TRIG] = 1
@@ -155,7 +146,23 @@ def pack_network(grp, options) -> np.ndarray:
                 row[b0 + L_DELTA : b0 + L_DELTA + 3] = delta
                 row[b0 + L_HELD] = -1.0
                 row[b0 + L_ARR : b0 + L_ARR + ring] = np.inf
+                if net is not None:
+                    _pack_link(row[b0 : b0 + L_HELD], *net.link(j, i))
     return out
+
+
+def _pack_link(blk: np.ndarray, delay: float, jitter: float, loss) -> None:
+    """A link's delay, jitter and loss model into its block."""
+    blk[L_DELAY] = delay
+    blk[L_JITTER] = jitter
+    if isinstance(loss, BernoulliLoss):
+        blk[L_LOSS] = 1
+        blk[L_P] = loss.p
+    elif isinstance(loss, GilbertElliottLoss):
+        blk[L_LOSS] = 2
+        blk[L_P] = loss.bad_fraction
+        blk[L_GB], blk[L_BG] = loss.p_good_bad, loss.p_bad_good
+        blk[L_LG], blk[L_LB] = loss.loss_good, loss.loss_bad
 
 
 # ---------------------------------------------------------------------------
@@ -184,22 +191,22 @@ def _should_send(row, meas):
 def _is_lost(row, blk, sender, k):
     """Draw whether message k from ``sender`` is lost on the link ``blk`` into the vessel of
     ``row`` (stepping the link's Gilbert-Elliott chain)."""
-    model = row[N_LOSS]
+    model = blk[L_LOSS]
     if model < 0.5:
         return False
     lo = row[N_KEYLO]
     hi = row[N_KEYHI]
     if model < 1.5:
-        return uniform(lo, hi, 4 * sender, k) < row[N_P]
+        return uniform(lo, hi, 4 * sender, k) < blk[L_P]
     u = uniform(lo, hi, 4 * sender + 2, k)
     if k == 0:
-        blk[L_GE] = 1.0 if u < row[N_P] else 0.0  # the stationary distribution
+        blk[L_GE] = 1.0 if u < blk[L_P] else 0.0  # the stationary distribution
     elif blk[L_GE] < 0.5:
-        if u < row[N_GB]:
+        if u < blk[L_GB]:
             blk[L_GE] = 1.0
-    elif u < row[N_BG]:
+    elif u < blk[L_BG]:
         blk[L_GE] = 0.0
-    p = row[N_LB] if blk[L_GE] > 0.5 else row[N_LG]
+    p = blk[L_LB] if blk[L_GE] > 0.5 else blk[L_LG]
     return uniform(lo, hi, 4 * sender, k) < p
 
 
@@ -247,8 +254,8 @@ def network_step(net, n, t, meas_all, t_of):
                     blk[L_ARR + slot] = np.inf
                     ri[N_LOST] += 1.0
                 else:
-                    jit = ri[N_JITTER] * uniform(ri[N_KEYLO], ri[N_KEYHI], 4 * j + 1, k)
-                    blk[L_ARR + slot] = t + ri[N_DELAY] + jit
+                    jit = blk[L_JITTER] * uniform(ri[N_KEYLO], ri[N_KEYHI], 4 * j + 1, k)
+                    blk[L_ARR + slot] = t + blk[L_DELAY] + jit
     due = t + 1.0e-9 * (1.0 + abs(t))  # arrivals on the step grid, against rounding
     for i in range(n_v):
         ri = net[i]

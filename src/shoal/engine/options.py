@@ -431,6 +431,15 @@ class Run:
                     "network: this run's formation law sends no messages (the virtual leader); "
                     "use a LeaderFollower or Consensus formation, or drop the network"
                 )
+            links = self.formation.links(self.offsets)
+            edges = {(j, i) for i, s in enumerate(links.senders) for j, _, _ in s}
+            for k, link in enumerate(self.network.links):
+                if (link.sender, link.receiver) not in edges:
+                    raise ValueError(
+                        f"network.links[{k}]: vessel {link.receiver} does not hear vessel "
+                        f"{link.sender} in this formation's graph (its links: "
+                        f"{', '.join(f'{j} -> {i}' for j, i in sorted(edges))})"
+                    )
         if self.avoidance is not None and not isinstance(self.avoidance, Avoidance):
             raise TypeError(
                 f"avoidance must be a shoal.Avoidance or None, got {type(self.avoidance).__name__}"

@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["BernoulliLoss", "GilbertElliottLoss", "EventTrigger", "Network"]
+__all__ = ["BernoulliLoss", "GilbertElliottLoss", "EventTrigger", "Link", "Network"]
 
 
 def _number(owner: str, name: str, v, low: float = 0.0, high: float = math.inf,
@@ -124,6 +124,36 @@ class EventTrigger:
 
 
 @dataclass(frozen=True)
+class Link:
+    """One link's own settings, where they differ from the network's: the link from vessel
+    ``sender`` to vessel ``receiver`` (0-based; an edge of the formation's graph). Each of
+    ``delay`` (s), ``jitter`` (s) and ``loss`` left None is the network's; a lossless link
+    in a lossy network is ``loss=BernoulliLoss(0)``."""
+
+    sender: int
+    receiver: int
+    delay: float | None = None
+    jitter: float | None = None
+    loss: BernoulliLoss | GilbertElliottLoss | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("sender", "receiver"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"Link.{name} must be a vessel index >= 0, got {v!r}")
+        if self.sender == self.receiver:
+            raise ValueError(f"Link: vessel {self.sender} cannot send to itself")
+        for name in ("delay", "jitter"):
+            if getattr(self, name) is not None:
+                _number("Link", name, getattr(self, name), 0.0, 3600.0)
+        if self.loss is not None and not isinstance(self.loss, BernoulliLoss | GilbertElliottLoss):
+            raise TypeError(
+                f"Link.loss must be a BernoulliLoss, a GilbertElliottLoss or None (the "
+                f"network's), got {type(self.loss).__name__}"
+            )
+
+
+@dataclass(frozen=True)
 class Network:
     """The links' behaviour (the same for every link; each link draws its own losses and
     delays).
@@ -135,6 +165,8 @@ class Network:
         loss: :class:`BernoulliLoss`, :class:`GilbertElliottLoss`, or None (no loss).
         trigger: :class:`EventTrigger`, or None (send at every tick).
         seed: seeds the losses and the jitter (>= 0).
+        links: :class:`Link` settings of single links (their delay, jitter or loss), the
+            others take the network's.
         predict: a receiver extrapolates each message it holds by its age, at constant
             acceleration (p + v a + acc a^2 / 2 for age a), before using it; False (the
             default): it uses the message as it is (zero-order hold), the textbook
@@ -148,8 +180,19 @@ class Network:
     trigger: EventTrigger | None = None
     seed: int = 0
     predict: bool = False
+    links: tuple[Link, ...] = ()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "links", tuple(self.links))
+        seen = set()
+        for k, link in enumerate(self.links):
+            if not isinstance(link, Link):
+                raise TypeError(f"Network.links[{k}] must be a Link, got {link!r}")
+            if (link.sender, link.receiver) in seen:
+                raise ValueError(
+                    f"Network.links[{k}]: the link {link.sender} -> {link.receiver} is given twice"
+                )
+            seen.add((link.sender, link.receiver))
         if not isinstance(self.predict, bool):
             raise ValueError(f"Network.predict must be true or false, got {self.predict!r}")
         if self.rate is not None:
@@ -176,7 +219,22 @@ class Network:
         """Every message at every step, at once, intact."""
         return (self.rate is None and self.delay == 0 and self.jitter == 0
                 and self.loss is None and self.trigger is None
-                and not self.predict)  # fmt: skip
+                and not self.predict and not self.links)  # fmt: skip
+
+    def link(self, sender: int, receiver: int) -> tuple[float, float, object]:
+        """(delay, jitter, loss) of the link from ``sender`` to ``receiver``."""
+        for link in self.links:
+            if (link.sender, link.receiver) == (sender, receiver):
+                return (self.delay if link.delay is None else link.delay,
+                        self.jitter if link.jitter is None else link.jitter,
+                        self.loss if link.loss is None else link.loss)  # fmt: skip
+        return self.delay, self.jitter, self.loss
+
+    @property
+    def longest_delay(self) -> float:
+        """The longest delay + jitter of any link (s)."""
+        return max([self.delay + self.jitter]
+                   + [sum(self.link(k.sender, k.receiver)[:2]) for k in self.links])  # fmt: skip
 
     def summary(self) -> str:
         parts = [f"{self.rate:g} Hz" if self.rate else "every step"]
@@ -195,4 +253,7 @@ class Network:
             parts.append("event-triggered (" + ", ".join(th) + ")")
         if self.predict:
             parts.append("messages extrapolated by their age")
+        if self.links:
+            n = len(self.links)
+            parts.append(f"{n} link{'s' * (n > 1)} with {'their' if n > 1 else 'its'} own settings")
         return ", ".join(parts)

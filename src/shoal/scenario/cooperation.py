@@ -52,7 +52,7 @@ from shoal.guidance.avoidance import Avoidance, Obstacle
 from shoal.guidance.formation import SHARES, Consensus, Follower, LeaderFollower
 from shoal.guidance.graph import LEADER, TOPOLOGIES, Graph
 from shoal.guidance.path import MAX_LENGTH, MAX_TURN
-from shoal.model.network import BernoulliLoss, EventTrigger, GilbertElliottLoss, Network
+from shoal.model.network import BernoulliLoss, EventTrigger, GilbertElliottLoss, Link, Network
 from shoal.scenario.conditions import SEED_FROM_SAMPLE, _default, _make, _whole_steps
 from shoal.scenario.quantities import (
     _M,
@@ -257,6 +257,19 @@ class TriggerSpec(_Model):
     velocity: _in_units("m/s", ge=0, le=_M) | None = None
 
 
+class LinkSpec(_Model):
+    """One link's own settings ([[network.links]], :class:`shoal.model.network.Link`): the
+    link from vessel ``sender`` to vessel ``receiver`` (numbers from 1, an edge of the
+    formation's graph) and any of its ``delay``, ``jitter`` (s) and ``loss`` (as
+    network.loss); what it leaves out is the network's."""
+
+    sender: VesselNumber = Field(description="the sending vessel's number (from 1)")
+    receiver: VesselNumber = Field(description="the receiving vessel's number (from 1)")
+    delay: _in_units("s", ge=0, le=3600) | None = None
+    jitter: _in_units("s", ge=0, le=3600) | None = None
+    loss: LossRef | None = None
+
+
 def _network_seed_in(value: Any) -> Any:
     if value == SEED_FROM_SAMPLE:
         raise ValueError(
@@ -281,6 +294,7 @@ class NetworkSpec(_Model):
         _default(Network, "seed")
     )
     predict: bool = _default(Network, "predict")
+    links: list[LinkSpec] | None = None
 
 
 # ---------------------------------------------------------------------------
@@ -577,15 +591,34 @@ def _network(spec: ScenarioFile, law, t_end: float, problems: _Problems) -> Netw
             "delay below t_end",
         )
         ok = False
-    loss = None
-    if isinstance(net.loss, float | int):
-        loss = _make(BernoulliLoss, "network.loss", problems, p=net.loss)
-    elif isinstance(net.loss, BernoulliSpec):
-        loss = _make(BernoulliLoss, "network.loss", problems, p=net.loss.p)
-    elif isinstance(net.loss, GilbertElliottSpec):
-        values = net.loss.model_dump(exclude={"model"})
-        loss = _make(GilbertElliottLoss, "network.loss", problems, **values)
+    loss = _loss(net.loss, "network.loss", problems)
     ok = ok and (net.loss is None or loss is not None)
+    links = []
+    graph = law.links([[0.0, 0.0, 0.0]] * len(spec.vessels)).graph()
+    edges = {(j, i) for j, i, _ in graph.edges if j != LEADER}
+    for k, ls in enumerate(net.links or []):
+        at = f"network.links.{k + 1}"
+        if (ls.sender - 1, ls.receiver - 1) not in edges:
+            heard = ", ".join(f"{j + 1} -> {i + 1}" for j, i in sorted(edges))
+            problems.add(
+                at,
+                f"vessel {ls.receiver} does not hear vessel {ls.sender} in this formation's "
+                f"graph; expected one of its links: {heard}",
+            )
+            ok = False
+            continue
+        if ls.delay is not None and ls.delay >= t_end:
+            problems.add(f"{at}.delay", f"{ls.delay:g} s: expected a delay below t_end "
+                                         f"({t_end:g} s)")  # fmt: skip
+            ok = False
+        link_loss = _loss(ls.loss, f"{at}.loss", problems)
+        if ls.loss is not None and link_loss is None:
+            ok = False
+            continue
+        link = _make(Link, at, problems, sender=ls.sender - 1, receiver=ls.receiver - 1,
+                     delay=ls.delay, jitter=ls.jitter, loss=link_loss)  # fmt: skip
+        ok = ok and link is not None
+        links.append(link)
     trigger = None
     if net.trigger is not None:
         trigger = _make(EventTrigger, "network.trigger", problems, **net.trigger.model_dump())
@@ -603,7 +636,20 @@ def _network(spec: ScenarioFile, law, t_end: float, problems: _Problems) -> Netw
         trigger=trigger,
         seed=net.seed,
         predict=net.predict,
+        links=tuple(links),
     )
+
+
+def _loss(ref, at: str, problems: _Problems):
+    """A loss model from the file's form of it (None where none is given)."""
+    if ref is None:
+        return None
+    if isinstance(ref, float | int):
+        return _make(BernoulliLoss, at, problems, p=ref)
+    if isinstance(ref, BernoulliSpec):
+        return _make(BernoulliLoss, at, problems, p=ref.p)
+    values = ref.model_dump(exclude={"model"})
+    return _make(GilbertElliottLoss, at, problems, **values)
 
 
 def _avoidance(spec: ScenarioFile, problems: _Problems) -> Avoidance | None:
