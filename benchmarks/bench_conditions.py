@@ -62,6 +62,20 @@ def cases() -> dict[str, Conditions | None]:
     }
 
 
+def time_run(run, opts, repeat: int):
+    """(result, seconds of the first call (compiling or loading the kernel), best of
+    ``repeat`` later calls)."""
+    t0 = time.perf_counter()
+    simulate(run, opts)
+    first = time.perf_counter() - t0
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        res = simulate(run, opts)
+        best = min(best, time.perf_counter() - t0)
+    return res, first, best
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -74,14 +88,7 @@ def main() -> None:
     ref = None
     for name, cond in cases().items():
         run = dataclasses.replace(base, conditions=cond)
-        t0 = time.perf_counter()
-        simulate(run, opts)  # compiles (or loads) the kernel
-        first = time.perf_counter() - t0
-        best = math.inf
-        for _ in range(args.repeat):
-            t0 = time.perf_counter()
-            res = simulate(run, opts)
-            best = min(best, time.perf_counter() - t0)
+        res, first, best = time_run(run, opts, args.repeat)
         ok = not res.diverged.any()
         if ref is None:
             ref = best

@@ -14,13 +14,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
-import time
 
 import numpy as np
+from bench_conditions import time_run
 
 import shoal
-from shoal.engine.simulation import simulate
 from shoal.guidance.avoidance import Avoidance, Obstacle
 from shoal.guidance.formation import Consensus, Follower, LeaderFollower
 from shoal.guidance.graph import LEADER, Graph
@@ -90,14 +88,7 @@ def main() -> None:
     rows = []
     ref = None
     for name, run in cases(base).items():
-        t0 = time.perf_counter()
-        simulate(run, opts)  # compiles (or loads) the kernel
-        first = time.perf_counter() - t0
-        best = math.inf
-        for _ in range(args.repeat):
-            t0 = time.perf_counter()
-            res = simulate(run, opts)
-            best = min(best, time.perf_counter() - t0)
+        res, first, best = time_run(run, opts, args.repeat)
         per_vessel = best / run.n_vessels
         if ref is None:
             ref = per_vessel

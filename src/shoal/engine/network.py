@@ -171,6 +171,14 @@ def _pack_link(blk: np.ndarray, delay: float, jitter: float, loss) -> None:
 
 
 @kernel(inline="always")
+def _link(row, li):
+    """The block of link li into the vessel of ``row`` (a view)."""
+    size = L_ARR + int(row[N_RING])
+    start = int(row[N_OFFLINK]) + li * size
+    return row[start : start + size]
+
+
+@kernel(inline="always")
 def _should_send(row, meas):
     """Whether a vessel sends at this tick: always without a trigger or for its first
     message; with the trigger, when its state moved beyond a threshold since the last."""
@@ -219,8 +227,6 @@ def network_step(net, n, t, meas_all, t_of):
     n_v = meas_all.shape[0]
     ring = int(net[0, N_RING])
     off_ring = int(net[0, N_OFFRING])
-    off_link = int(net[0, N_OFFLINK])
-    lsize = L_ARR + ring
     for j in range(n_v):
         row = net[j]
         if row[N_NOUT] < 0.5 or n % int(row[N_EVERY]) != 0 or not _should_send(row, meas_all[j]):
@@ -247,7 +253,7 @@ def network_step(net, n, t, meas_all, t_of):
         for i in range(n_v):
             ri = net[i]
             for li in range(int(ri[N_NIN])):
-                blk = ri[off_link + li * lsize : off_link + (li + 1) * lsize]
+                blk = _link(ri, li)
                 if int(blk[L_SEND]) != j:
                     continue
                 if _is_lost(ri, blk, j, k):
@@ -261,7 +267,7 @@ def network_step(net, n, t, meas_all, t_of):
         ri = net[i]
         oldest = 0.0
         for li in range(int(ri[N_NIN])):
-            blk = ri[off_link + li * lsize : off_link + (li + 1) * lsize]
+            blk = _link(ri, li)
             j = int(blk[L_SEND])
             rj = net[j]
             for s in range(ring):
@@ -325,11 +331,8 @@ def fused_reference(row, t, ideal, tmp, out):
         base = ideal[2]
         _add(out, ideal, b, base, True)
         w_sum = b
-    ring = int(row[N_RING])
-    off_link = int(row[N_OFFLINK])
-    lsize = L_ARR + ring
     for li in range(int(row[N_NIN])):
-        blk = row[off_link + li * lsize : off_link + (li + 1) * lsize]
+        blk = _link(row, li)
         if blk[L_HELD] < 0.0:
             continue  # nothing heard from this sender yet
         msg = blk[L_HELD + 1 : L_HELD + NM]
@@ -456,11 +459,8 @@ def receiver_view(row, v, meas_all, fleet):
             fleet[w, q] = np.nan
     for q in range(8):
         fleet[v, q] = meas_all[v, q]
-    ring = int(row[N_RING])
-    off_link = int(row[N_OFFLINK])
-    lsize = L_ARR + ring
     for li in range(int(row[N_NIN])):
-        blk = row[off_link + li * lsize : off_link + (li + 1) * lsize]
+        blk = _link(row, li)
         if blk[L_HELD] < 0.0:
             continue
         j = int(blk[L_SEND])
