@@ -157,3 +157,99 @@ def test_a_links_own_delay_and_loss_apply_to_that_link_only():
     lonely = Graph(2, ((LEADER, 0, 1.0), (LEADER, 1, 1.0), (0, 1, 1.0)))
     with pytest.raises(ValueError, match="does not hear vessel 1"):
         _two(Network(links=(Link(1, 0, delay=0.1),)), graph=lonely)
+
+
+# ---------------------------------------------------------------------------
+# Any valid fleet that communicates runs finite or reports its divergence
+# ---------------------------------------------------------------------------
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from shoal.guidance.avoidance import Avoidance, Obstacle  # noqa: E402
+from shoal.guidance.formation import Follower, LeaderFollower  # noqa: E402
+from shoal.model.network import EventTrigger, GilbertElliottLoss, Link  # noqa: E402
+
+
+@st.composite
+def _any_cooperation(draw):
+    n = 3
+    f = st.floats
+    kind = draw(st.sampled_from(["chain", "ring", "star", "complete", "edges", "lf"]))
+    if kind == "lf":
+        # vessel 0 pinned, 1 and 2 follow 0 or each other without a cycle
+        lead2 = draw(st.sampled_from([0, 1]))
+        law = LeaderFollower((Follower(1, 0, draw(f(1, 10)), draw(f(-4, 4))),
+                              Follower(2, lead2, draw(f(1, 10)), draw(f(-4, 4)))))  # fmt: skip
+        edges = {(0, 1), (lead2, 2)}
+    else:
+        if kind == "edges":
+            pairs = draw(st.sets(st.tuples(st.integers(0, n - 1), st.integers(0, n - 1))
+                                 .filter(lambda p: p[0] != p[1]), max_size=6))  # fmt: skip
+            pins = draw(st.sets(st.integers(0, n - 1), min_size=1))
+            graph = Graph(n, tuple((LEADER, p, draw(f(0.1, 3))) for p in sorted(pins))
+                          + tuple((j, i, draw(f(0.1, 3))) for j, i in sorted(pairs)))  # fmt: skip
+            if graph.unreachable():
+                graph = Graph(n, graph.edges + tuple((LEADER, i, 1.0) for i in graph.unreachable()))
+        else:
+            graph = Graph.named(kind, n)
+        law = Consensus(graph, share=draw(st.sampled_from(["state", "reference"])))
+        edges = {(j, i) for j, i, _ in graph.edges if j != LEADER}
+    loss = draw(st.sampled_from([None, "b", "ge"]))
+    loss = (None if loss is None else BernoulliLoss(draw(f(0, 0.9))) if loss == "b"
+            else GilbertElliottLoss(draw(f(0, 1)), draw(f(0.01, 1)), draw(f(0, 0.5)),
+                                    draw(f(0, 1))))  # fmt: skip
+    trigger = draw(
+        st.sampled_from(
+            [
+                None,
+                EventTrigger(position=draw(f(0, 2))),
+                EventTrigger(heading=draw(f(0, 1)), velocity=draw(f(0, 1))),
+            ]
+        )
+    )
+    links = ()
+    if edges and draw(st.booleans()):
+        j, i = sorted(edges)[0]
+        links = (Link(j, i, delay=draw(f(0, 0.5)), loss=BernoulliLoss(draw(f(0, 0.99)))),)
+    net = None
+    if law.communicates:
+        net = Network(rate=draw(st.sampled_from([None, 50.0, 20.0, 10.0, 1.0])),
+                      delay=draw(f(0, 0.5)), jitter=draw(f(0, 0.3)), loss=loss, trigger=trigger,
+                      seed=draw(st.integers(0, 2**40)), predict=draw(st.booleans()),
+                      links=links)  # fmt: skip
+    avoid = None
+    if draw(st.booleans()):
+        r = draw(f(0.2, 3))
+        obstacles = tuple(Obstacle(draw(f(-20, 40)), draw(f(30, 70)), draw(f(0.1, 3)))
+                          for _ in range(draw(st.integers(0, 3))))  # fmt: skip
+        avoid = Avoidance(r, r + draw(f(0.1, 5)), draw(f(0, 50)), obstacles=obstacles,
+                          vessels=draw(st.booleans()), damping=draw(f(0, 20)))  # fmt: skip
+    return law, net, avoid
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(coop=_any_cooperation())
+def test_any_valid_fleet_that_communicates_runs_or_reports_its_divergence(coop):
+    """Whatever valid law, graph, network (loss, trigger, per-link settings, prediction) and
+    avoidance (obstacles anywhere, even on a vessel's start): the run ends finite, or its
+    divergence is reported with time, vessel and state; the counts add up; never an
+    exception from inside the engine; the same input gives the same numbers."""
+    law, net, avoid = coop
+    run = dataclasses.replace(shoal.paper_scenario().runs()[0], formation=law, network=net,
+                              avoidance=avoid)  # fmt: skip
+    opts = SimulationOptions(t_end=3.0)
+    res = simulate(run, opts)
+    if res.diverged[0]:
+        assert "diverged at t =" in res.failure_message(0)
+        return
+    assert np.isfinite(res.records[..., :27]).all()
+    sent, got, lost = (res.network_total(k)[0] for k in
+                       ("messages_sent", "messages_received", "messages_lost"))  # fmt: skip
+    assert (sent >= 0).all() and (got >= 0).all() and (lost >= 0).all()
+    assert got.sum() + lost.sum() <= sum(
+        sent[j] * sum(1 for s in run.reference_links().senders for jj, _, _ in s if jj == j)
+        for j in range(3)
+    )
+    again = simulate(run, opts)
+    np.testing.assert_array_equal(again.records, res.records)
