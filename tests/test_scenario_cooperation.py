@@ -29,7 +29,7 @@ from shoal.guidance.graph import LEADER, Graph
 from shoal.model.network import BernoulliLoss, EventTrigger, GilbertElliottLoss, Network
 from shoal.scenario.cooperation import cooperation_summary
 from shoal.scenario.definition import describe_scenario
-from shoal.scenario.files import parse_scenario, read_spec
+from shoal.scenario.files import load_scenario, parse_scenario, read_spec
 from shoal.scenario.quantities import parse_quantity
 from shoal.scenario.schema import ScenarioFileError
 from shoal.scenario.toml import dump_spec, to_toml
@@ -677,3 +677,23 @@ def test_what_only_the_run_checks_is_reported_at_its_section():
     with pytest.raises(ScenarioFileError) as info:
         check_runs(dataclasses.replace(scenario, formation=lf), "fleet.toml")
     assert info.value.fields == ["formation"]
+
+
+def test_the_shipped_fleets_that_communicate_load_as_their_headers_say():
+    """The shipped files resolve to the laws, networks and avoidance their headers describe
+    (the obstacle file's clearances are simulated in test_network_verification.py)."""
+    root = Path(__file__).resolve().parent.parent
+    column = load_scenario(root / "scenarios" / "paper-column.toml")
+    assert isinstance(column.formation, LeaderFollower)
+    assert [(f.vessel, f.leader, f.distance) for f in column.formation.followers] == [
+        (1, 0, 5.0), (2, 1, 5.0)]  # fmt: skip
+    ring = load_scenario(root / "scenarios" / "ring6-consensus.toml")
+    assert ring.formation.graph == Graph.named("ring", 6)
+    assert (ring.network.rate, ring.network.delay, ring.network.loss) == (
+        10.0, 0.2, BernoulliLoss(0.1))  # fmt: skip
+    obstacles = load_scenario(root / "scenarios" / "paper-obstacles.toml")
+    assert obstacles.avoidance.safety_radius == 1.0 and len(obstacles.avoidance.obstacles) == 2
+    sweep = load_sweep(root / "sweeps" / "ring6-delay-loss.toml", check_cases=False)
+    assert len(sweep.grid_values) == 6 * 4 and sweep.scheme_names == ("SC-ESO", "ESO", "HGO",
+                                                                       "none")  # fmt: skip
+    assert {"messages_sent", "messages_lost", "lost"} <= set(sweep.metrics)
