@@ -56,17 +56,13 @@ from numba import prange, types
 from shoal.control.controllers import wrap_angle
 from shoal.engine.jit import kernel
 from shoal.engine.network import (
-    N_AGE,
-    N_LOST,
-    N_NREF,
-    N_RECV,
-    N_SENT,
-    avoidance_force,
-    clearances,
-    fused_reference,
+    add_avoidance,
+    fuse_reference,
     network_step,
     network_totals,
-    receiver_view,
+    network_view,
+    received_fleet,
+    record_network,
 )
 from shoal.engine.options import (
     _S_CTRL,
@@ -254,19 +250,13 @@ def _no_fuse(vd, sv, t):
 
 
 @kernel(inline="always")
-def _net_fuse(vd, sv, t):
-    """A formation law over the network: the reference fused from the leader's slot and
-    the messages held (shoal.engine.network.fused_reference) into sv[9]."""
-    fused_reference(vd[13], t, sv[1], sv[10], sv[9])
-
-
-@kernel(inline="always")
 def _ideal_tracked(sv):
     return sv[1]
 
 
 @kernel(inline="always")
 def _net_tracked(sv):
+    """The fused reference (sv[9], see shoal.engine.network.network_view)."""
     return sv[9]
 
 
@@ -276,38 +266,16 @@ def _no_avoid(vd, sv, v, meas, cout):
 
 
 @kernel(inline="always")
-def _net_avoid(vd, sv, v, meas, cout):
-    """Add the repulsion (earth frame, shoal.guidance.avoidance) to the command in the body
-    frame; sv[12] keeps it (body frame) for the records."""
-    f = sv[12]
-    avoidance_force(vd[13], v, sv[11], meas, f)
-    c = meas[6]
-    s = meas[7]
-    f0 = c * f[0] + s * f[1]
-    f1 = -s * f[0] + c * f[1]
-    f[0] = f0
-    f[1] = f1
-    f[2] = 0.0
-    cout[0] += f0
-    cout[1] += f1
-
-
-@kernel(inline="always")
 def _fleet_as_sensed(vd, sv, v, fleet):
     """``fleet`` as :func:`_communicate` filled it."""
 
 
-@kernel(inline="always")
-def _fleet_as_received(vd, sv, v, fleet):
-    """Under a network a coupled controller sees what its vessel received."""
-    receiver_view(vd[13], v, sv[11], fleet)
-
-
+# the network's parts (shoal.engine.network) where the scheme communicates
 if NETWORK:
-    _fuse, _tracked, _avoid = _net_fuse, _net_tracked, _net_avoid
+    _fuse, _tracked, _avoid = fuse_reference, _net_tracked, add_avoidance
 else:
     _fuse, _tracked, _avoid = _no_fuse, _ideal_tracked, _no_avoid
-_view_fleet = _fleet_as_received if (NETWORK and COUPLED) else _fleet_as_sensed
+_view_fleet = received_fleet if (NETWORK and COUPLED) else _fleet_as_sensed
 
 
 @kernel(inline="always")
@@ -326,19 +294,6 @@ def _world_view(rd, scr, v):
           rd[10][v], rd[11], rd[12][v])  # fmt: skip
     sv = (scr[0], scr[1][v], scr[2], scr[3], scr[4], scr[5][v], scr[6][v : v + 1], scr[7][v],
           scr[8])  # fmt: skip
-    return vd, sv
-
-
-@kernel(inline="always")
-def _net_view(rd, scr, v):
-    """:func:`_world_view` and the network: vd[13] the vessel's network row; sv[9] its
-    fused reference (kept in that row, so that it survives between calls), sv[10]
-    scratch, sv[11] every vessel's measurement, sv[12] its
-    avoidance force."""
-    vd = (rd[0][v], rd[1][v], rd[2][v], rd[3][v], rd[4][v], rd[5], rd[6], rd[7], rd[8], rd[9],
-          rd[10][v], rd[11], rd[12][v], rd[13][v])  # fmt: skip
-    sv = (scr[0], scr[1][v], scr[2], scr[3], scr[4], scr[5][v], scr[6][v : v + 1], scr[7][v],
-          scr[8], rd[13][v][N_NREF : N_NREF + 9], scr[10], scr[11], scr[12][v])  # fmt: skip
     return vd, sv
 
 
@@ -392,7 +347,7 @@ else:
         _paper_view, _exact_measure, _no_step_begin, _clip_command
     )  # fmt: skip
 if NETWORK:
-    _vessel_view = _net_view
+    _vessel_view = network_view
 
 
 @kernel(inline="always")
@@ -760,24 +715,6 @@ def _samples_due(n, settings):
     return SAMPLED and n % every == 0
 
 
-@kernel(inline="always")
-def _net_record(net, sv, v, xp, out):
-    """The network's channels of vessel v (shoal.engine.options.NETWORK_CHANNELS)."""
-    row = net[v]
-    nref = sv[9]
-    f = sv[12]
-    dv, do = clearances(net, v, xp)
-    for q in range(3):
-        out[NCB + q] = nref[q]
-        out[NCB + 3 + q] = f[q]
-    out[NCB + 6] = row[N_SENT]
-    out[NCB + 7] = row[N_RECV]
-    out[NCB + 8] = row[N_LOST]
-    out[NCB + 9] = dv if dv < np.inf else np.nan
-    out[NCB + 10] = do if do < np.inf else np.nan
-    out[NCB + 11] = row[N_AGE]
-
-
 @kernel
 def _stage(rd, scr, held, t, xs, xos, meas, fleet, dxs, dxos):
     """The fleet's derivative at (t, xs, xos): every vessel is measured and the
@@ -862,7 +799,7 @@ def _advance_run(n0, n1, rd, settings, xp, xo, held, hist, rec, acc, fail_row, w
             _rhs(vd, sv, held[v], v, t, xp[v], xo[v], meas[v], fleet, kp1[v], ko1[v])
             _record(vd, sv, held[v], xp[v], meas[v], kp1[v], outs[v])
             if NETWORK:
-                _net_record(rd[13], sv, v, xp, outs[v])
+                record_network(rd[13], sv, v, xp, outs[v], NCB)
         for v in range(n_v):
             code = _check(xp[v], xo[v], outs[v], settings)
             if code != STATUS_OK:

@@ -468,3 +468,72 @@ def receiver_view(row, v, meas_all, fleet):
             fleet[j, q] = blk[L_HELD + 1 + q]
         fleet[j, 6] = blk[L_HELD + 10]
         fleet[j, 7] = blk[L_HELD + 11]
+
+
+# ---------------------------------------------------------------------------
+# Compiled: the network's parts of the kernel's loop (shoal.engine.kernel)
+# ---------------------------------------------------------------------------
+
+
+@kernel(inline="always")
+def network_view(rd, scr, v):
+    """Vessel v's data (vd) and scratch (sv) in a network kernel: the conditions' view
+    (``shoal.engine.kernel._world_view``: vd[0..12], sv[0..8]) and vd[13] the vessel's
+    network row; sv[9] its fused reference (kept in that row, so that it survives between
+    kernel calls), sv[10] scratch, sv[11] every vessel's measurement, sv[12] its avoidance
+    force."""
+    vd = (rd[0][v], rd[1][v], rd[2][v], rd[3][v], rd[4][v], rd[5], rd[6], rd[7], rd[8], rd[9],
+          rd[10][v], rd[11], rd[12][v], rd[13][v])  # fmt: skip
+    sv = (scr[0], scr[1][v], scr[2], scr[3], scr[4], scr[5][v], scr[6][v : v + 1], scr[7][v],
+          scr[8], rd[13][v][N_NREF : N_NREF + 9], scr[10], scr[11], scr[12][v])  # fmt: skip
+    return vd, sv
+
+
+@kernel(inline="always")
+def fuse_reference(vd, sv, t):
+    """The reference vessel vd tracks at t, fused from its slot (sv[1]) and the messages
+    it holds (:func:`fused_reference`), into sv[9]."""
+    fused_reference(vd[13], t, sv[1], sv[10], sv[9])
+
+
+@kernel(inline="always")
+def add_avoidance(vd, sv, v, meas, cout):
+    """Add the repulsion (earth frame, :mod:`shoal.guidance.avoidance`) to the command
+    ``cout`` in the body frame; sv[12] keeps it (body frame) for the records."""
+    f = sv[12]
+    avoidance_force(vd[13], v, sv[11], meas, f)
+    c = meas[6]
+    s = meas[7]
+    f0 = c * f[0] + s * f[1]
+    f1 = -s * f[0] + c * f[1]
+    f[0] = f0
+    f[1] = f1
+    f[2] = 0.0
+    cout[0] += f0
+    cout[1] += f1
+
+
+@kernel(inline="always")
+def received_fleet(vd, sv, v, fleet):
+    """Under a network a coupled controller sees what its vessel received
+    (:func:`receiver_view`)."""
+    receiver_view(vd[13], v, sv[11], fleet)
+
+
+@kernel(inline="always")
+def record_network(net, sv, v, xp, out, base):
+    """The network's channels of vessel v from offset ``base`` of its record
+    (shoal.engine.options.NETWORK_CHANNELS: eta_r, tau_avoid, messages, clearance)."""
+    row = net[v]
+    nref = sv[9]
+    f = sv[12]
+    dv, do = clearances(net, v, xp)
+    for q in range(3):
+        out[base + q] = nref[q]
+        out[base + 3 + q] = f[q]
+    out[base + 6] = row[N_SENT]
+    out[base + 7] = row[N_RECV]
+    out[base + 8] = row[N_LOST]
+    out[base + 9] = dv if dv < np.inf else np.nan
+    out[base + 10] = do if do < np.inf else np.nan
+    out[base + 11] = row[N_AGE]
