@@ -283,3 +283,28 @@ def test_a_signal_dropped_by_a_finalizer_still_ends_the_command(monkeypatch, cap
             signal.signal(s, h)
     assert end.value.code == 130
     assert "interrupted by SIGINT" in capsys.readouterr().err
+
+
+def test_the_console_script_exits_at_once_after_an_interrupt(monkeypatch):
+    """After the interrupt's line the console script skips the interpreter's teardown
+    (os._exit with 130/143), which could crash in native threads (exit -6); an ordinary
+    end is an ordinary SystemExit."""
+    import shoal._main as entry
+
+    codes = []
+    monkeypatch.setattr(os, "_exit", lambda code: codes.append(code))
+
+    def interrupted(argv=None):
+        raise entry.InterruptedExit(143)
+
+    monkeypatch.setattr(entry, "main", interrupted)
+    entry.console()
+    assert codes == [143]
+
+    def done(argv=None):
+        raise SystemExit(0)
+
+    monkeypatch.setattr(entry, "main", done)
+    with pytest.raises(SystemExit) as end:
+        entry.console()
+    assert end.value.code == 0 and codes == [143]

@@ -1,5 +1,5 @@
 """``python -m shoal``: the same as the ``shoal`` command."""
 
-from shoal._main import main
+from shoal._main import console
 
-main()
+console()

@@ -23,7 +23,12 @@ def _early(signum, frame):  # noqa: ARG001 (the signal module's signature)
     raise SystemExit(128 + signum)
 
 
-__all__ = ["main"]
+__all__ = ["main", "console"]
+
+
+class InterruptedExit(SystemExit):
+    """The command ended on SIGINT or SIGTERM (its code is 130 or 143), its line printed."""
+
 
 # The commands whose every output goes through shoal.safety's whole-or-nothing writes.
 _WHOLE_OR_NOTHING = ("run", "plot", "report", "animate")
@@ -72,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
         except (OSError, ValueError):
             pass
         print(f"shoal: interrupted by {exc.name}; {what}", file=sys.stderr, flush=True)
-        raise SystemExit(exc.exit_code) from None
+        raise InterruptedExit(exc.exit_code) from None
     finally:
         # The command is over (done, failed or interrupted): a signal from now on
         # must not kill the exit. Python resets its own handlers to the default
@@ -84,3 +89,26 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":  # pragma: no cover
     main()
+
+
+def console() -> None:
+    """The ``shoal`` console script and ``python -m shoal``: :func:`main`, and after an
+    interrupt an immediate exit with its code.
+
+    By then the command has unwound (its whole-or-nothing writes cleaned up, its writer
+    thread waited for) and its line is printed; what is left is the interpreter's own
+    teardown, which can crash while native libraries' threads (Numba's pool, HDF5) are
+    still winding down ("free(): double free detected", exit -6 instead of 143), so it is
+    skipped.
+    """
+    try:
+        main()
+    except InterruptedExit as end:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        import os
+
+        os._exit(end.code)
