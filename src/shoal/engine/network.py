@@ -10,7 +10,7 @@ avoidance's parameters, its counters; then, at the offsets stored in the row its
 - the ring of the last ``ring`` messages vessel i *sent* (``NM`` values each: the send
   time, then 11 values in the layout of :func:`shoal.guidance.path.leader_state`: eta,
   eta_dot, the feed-forward eta_ddot, cos psi, sin psi), so that every receiver reads it;
-- one block per link into vessel i (``LINK_SIZE`` each): sender, weight, offset delta
+- one block per link into vessel i (``L_ARR + ring`` values each): sender, weight, offset delta
   (3), the Gilbert-Elliott state, the link's delay, jitter and loss model, the message
   held (``NM``: its send time, -1 before the first), and the arrival time of each message
   in the sender's ring (inf: lost, or already taken).
@@ -32,7 +32,7 @@ from shoal.guidance.avoidance import repulsion
 from shoal.guidance.formation import desired_state
 from shoal.model.network import BernoulliLoss, GilbertElliottLoss
 
-__all__ = ["pack_network", "NM", "LINK_SIZE"]
+__all__ = ["pack_network", "NM"]
 
 NM = 12  # a message: send time, then the leader_state layout (11)
 N_PIN, N_NIN, N_EVERY = 0, 1, 2  # 3-10: unused (the links' settings are in their blocks)
@@ -60,9 +60,6 @@ _HEADER = N_OBS
 
 def _link_size(ring: int) -> int:
     return L_ARR + ring
-
-
-LINK_SIZE = _link_size  # the size of a link block, for a ring of that many messages
 
 
 def _ring_length(net, dt: float, every: int) -> int:
