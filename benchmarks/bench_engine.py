@@ -6,10 +6,12 @@ Measures, in one run, on this machine, and prints each figure with its ratio:
    variable ``SHOAL_C_YARDSTICK``): a scalar C implementation of the same SC-ESO loop,
    built and timed in this run (single run, and a batch on 2 threads);
 2. one SC-ESO paper run (3 vessels, 100 pi s, dt 0.01) with the compiled engine (best of
-   several, after compilation), against C and, unless ``--skip-numpy``, against the plain
-   NumPy step-by-step implementation (``benchmarks/numpy_baseline.py``);
+   several, after compilation; the lane kernel, :mod:`shoal.engine.lanes`, takes it), against
+   C, against the general engine (``lanes=False``) and, unless ``--skip-numpy``, against the
+   plain NumPy step-by-step implementation (``benchmarks/numpy_baseline.py``);
 3. a batch of perturbed paper runs (plant coefficients +/-5% per vessel, disturbance
-   phases uniform) on all cores and on one thread: runs per second, against C;
+   phases uniform) on all cores and on one thread: runs per second, against C and against
+   the general engine on a fifth of them (and whether their numbers are bit-identical);
 4. a coupled fleet of 10 vessels (the fleet step, every vessel's controller handed the
    fleet's measurements): cost per vessel-step against the uncoupled paper run's;
 5. sampled-data control at T_c = 0.05 s against continuous control (same run);
@@ -89,11 +91,11 @@ t1 = time.perf_counter()
 sc = shoal.paper_scenario()
 res = shoal.run_scenario(sc.with_options(record_interval=0))
 t2 = time.perf_counter()
-mods = list(codegen._LOADED.values())
-print(json.dumps({"import_s": t1 - t0, "first_run_s": t2 - t1, "schemes": len(mods),
-                  "cache_hits": sum(sum(m.advance_batch.stats.cache_hits.values()) for m in mods),
-                  "cache_misses": sum(sum(m.advance_batch.stats.cache_misses.values())
-                                      for m in mods)}))
+from shoal.engine import lanes
+fns = [m.advance_batch for m in codegen._LOADED.values()] + [lanes.advance_lanes]
+print(json.dumps({"import_s": t1 - t0, "first_run_s": t2 - t1, "schemes": len(fns),
+                  "cache_hits": sum(sum(f.stats.cache_hits.values()) for f in fns),
+                  "cache_misses": sum(sum(f.stats.cache_misses.values()) for f in fns)}))
 """
 
 MEMORY_CHILD = r"""
@@ -183,6 +185,15 @@ def main() -> None:
         figures["one_run_vs_c"] = 1e3 * t_one / c["c_single_ms"]
         line += f"; C {c['c_single_ms']:.1f} ms: {figures['one_run_vs_c']:.2f}x C's time"
     print(line)
+    simulate(run, opts, lanes=False)
+    t_general = time_best(lambda: simulate(run, opts, lanes=False), 9)
+    figures.update(one_run_general_s=t_general, lanes_speedup=t_general / t_one)
+    line = (f"  the same run on the general engine (lanes=False): {1e3 * t_general:.1f} ms; "
+            f"the lane kernel is {t_general / t_one:.2f}x faster")  # fmt: skip
+    if c:
+        figures["one_run_general_vs_c"] = 1e3 * t_general / c["c_single_ms"]
+        line += f"; {figures['one_run_general_vs_c']:.2f}x C's time"
+    print(line)
 
     if not args.skip_numpy:
         from numpy_baseline import simulate_paper_numpy
@@ -220,6 +231,18 @@ def main() -> None:
         line += (f"; C {c['c_batch_runs_per_s']:.1f} runs/s: {figures['batch_vs_c']:.2f}x "
                  "C's runs/s")  # fmt: skip
     print(line)
+    simulate(runs[:2], opts, lanes=False)
+    t0 = time.perf_counter()
+    res_g = simulate(runs[:n1], opts, lanes=False)
+    rate_g = n1 / (time.perf_counter() - t0)
+    same_g = np.array_equal(res_g.accumulators, res_all.accumulators[:n1], equal_nan=True)
+    figures.update(batch_general_runs_per_s=rate_g, batch_lanes_equal_general=bool(same_g))
+    line = (f"  the general engine (lanes=False) on {n1} of them: {rate_g:.1f} runs/s; the lane "
+            f"kernel {args.batch / t_all / rate_g:.2f}x that; bit-identical: {same_g}")  # fmt: skip
+    if c:
+        figures["batch_general_vs_c"] = rate_g / c["c_batch_runs_per_s"]
+        line += f"; {figures['batch_general_vs_c']:.2f}x C's runs/s"
+    print(line)
 
     n_steps = opts.n_steps
     fleet = fleet_run(10)
@@ -227,19 +250,25 @@ def main() -> None:
     t_fleet = time_best(lambda: simulate(fleet, opts), 5)
     per_fleet = t_fleet / (10 * n_steps)
     per_paper = t_one / (3 * n_steps)
+    per_general = t_general / (3 * n_steps)
     figures.update(fleet10_run_s=t_fleet, fleet10_per_vessel_step_ns=1e9 * per_fleet,
                    paper_per_vessel_step_ns=1e9 * per_paper,
-                   fleet_vs_uncoupled=per_fleet / per_paper)  # fmt: skip
+                   fleet_vs_uncoupled=per_fleet / per_paper,
+                   fleet_vs_uncoupled_general=per_fleet / per_general)  # fmt: skip
     print(f"coupled fleet of 10 vessels: {1e3 * t_fleet:.1f} ms a run = "
           f"{1e9 * per_fleet:.0f} ns per vessel-step against the uncoupled paper run's "
-          f"{1e9 * per_paper:.0f} ns: {per_fleet / per_paper:.2f}x")  # fmt: skip
+          f"{1e9 * per_paper:.0f} ns (lanes): {per_fleet / per_paper:.2f}x; against the "
+          f"general engine's {1e9 * per_general:.0f} ns: "
+          f"{per_fleet / per_general:.2f}x")  # fmt: skip
 
     sampled = replace(opts, control_period=0.05)
     simulate(run, sampled)
     t_sampled = time_best(lambda: simulate(run, sampled), 9)
-    figures.update(sampled_run_s=t_sampled, sampled_vs_continuous=t_sampled / t_one)
-    print(f"sampled-data control at T_c = 0.05 s: {1e3 * t_sampled:.1f} ms a paper run, "
-          f"{t_sampled / t_one:.2f}x continuous control's time")  # fmt: skip
+    figures.update(sampled_run_s=t_sampled, sampled_vs_continuous=t_sampled / t_one,
+                   sampled_vs_continuous_general=t_sampled / t_general)  # fmt: skip
+    print(f"sampled-data control at T_c = 0.05 s (general engine): {1e3 * t_sampled:.1f} ms a "
+          f"paper run, {t_sampled / t_general:.2f}x continuous control's time on the general "
+          f"engine, {t_sampled / t_one:.2f}x on the lanes")  # fmt: skip
 
     if not args.skip_10k:
         mem = []

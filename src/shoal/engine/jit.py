@@ -39,6 +39,7 @@ _KERNEL_MODULES = (
     "engine/world.py",
     "engine/rng.py",
     "engine/network.py",
+    "engine/lanes.py",
     "guidance/avoidance.py",
     "environment/wind.py",
     "environment/waves.py",

@@ -46,6 +46,7 @@ from shoal.control.observers import (
     ObserverKernels,
 )
 from shoal.engine.codegen import is_ready, scheme_kernel
+from shoal.engine.lanes import lane_reason, lanes_ready, simulate_lanes
 from shoal.engine.network import network_totals_table, pack_network
 from shoal.engine.options import (
     _STEP_SECONDS,
@@ -188,9 +189,13 @@ def _scheme_fns(observer: Observer, controller: Controller) -> tuple[tuple, bool
 
 def kernels_to_compile(runs: Sequence[Run], options: SimulationOptions) -> int:
     """How many of the runs' scheme kernels :func:`simulate` would compile (none loaded in
-    this process or cached on disk)."""
+    this process or cached on disk); the runs the lane kernel covers count it once."""
     todo = set()
     for r in runs:
+        if not lane_reason(r, options):
+            if not lanes_ready():
+                todo.add("lanes")
+            continue
         fns, discrete, coupled = _scheme_fns(r.observer, r.controller)
         world = r.conditions is not None
         if not is_ready(fns, discrete, coupled, options.control_every > 0, world, r.cooperative):
@@ -253,6 +258,7 @@ def simulate(
     runs: Run | Sequence[Run],
     options: SimulationOptions | None = None,
     progress: Callable[[int, int], None] | None = None,
+    lanes: bool | None = None,
 ) -> BatchResult:
     """Simulate runs in one call, in parallel over all cores.
 
@@ -266,6 +272,12 @@ def simulate(
         options: integration, recording and control-rate settings.
         progress: called as ``progress(done, total)`` after each chunk of steps, in
             run-steps (a run of n steps counts n + 1: the evaluation at t = 0 too).
+        lanes: whether a group of runs the lane kernel covers (:mod:`shoal.engine.lanes`:
+            the built-in ESO and backstepping, continuous control, no conditions, a
+            virtual leader) goes through it, several vessels at once in SIMD lanes. It
+            gives the general engine's numbers bit for bit, faster. None (default): where
+            it covers the runs; False: never; True: always (ValueError, naming the run and
+            the reason, where it does not cover one).
     """
     if isinstance(runs, Run):
         runs = [runs]
@@ -295,6 +307,11 @@ def simulate(
     total = len(runs) * n_eval
     done = 0
     wall = 0.0
+    if lanes:
+        for i, r in enumerate(runs):
+            why = lane_reason(r, options)
+            if why:
+                raise ValueError(f"run {i} ({r.label}): the lane kernel does not cover it: {why}")
     try:
         for idx in groups.values():
             grp = [runs[i] for i in idx]
@@ -303,6 +320,28 @@ def simulate(
             n_thr = max(1, min(threads, len(grp)))
             world = first.conditions is not None
             coop = first.cooperative
+            if lanes is not False and not any(lane_reason(r, options) for r in grp):
+                whole = len(idx) == len(runs) and n_v == v_max and n_ch == N_CHANNELS
+                g_rec = records if whole else np.empty((len(grp), n_rec, n_v, N_CHANNELS))
+                g_acc = acc if whole else np.empty((len(grp), n_v, N_METRICS))
+                g_status = status if whole else np.zeros(len(grp), dtype=np.int64)
+                g_fail = failure if whole else np.full((len(grp), 9), np.nan)
+
+                def on_chunk(steps):
+                    nonlocal done
+                    done += steps
+                    if progress is not None:
+                        progress(done, total)
+
+                wall += simulate_lanes(grp, options, g_rec, g_acc, g_status, g_fail, threads,
+                                       on_chunk)  # fmt: skip
+                if not whole:
+                    for k, i in enumerate(idx):
+                        records[i, :, :n_v, :N_CHANNELS] = g_rec[k]
+                        acc[i, :n_v] = g_acc[k]
+                        status[i] = g_status[k]
+                        failure[i] = g_fail[k]
+                continue
             module, discrete = _scheme(
                 first.observer, first.controller, options.control_every > 0, world, coop
             )
