@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 
 import shoal
 from shoal.control.controllers import Backstepping
-from shoal.control.observers import ESO, HGO
+from shoal.control.observers import ESO, HGO, NoObserver, ObserverKernels
 from shoal.control.saturation import SaturationKind
 from shoal.engine import lanes
 from shoal.engine.options import DivergenceCriteria, SimulationOptions
@@ -72,7 +72,7 @@ def test_the_paper_schemes_with_records(paper):
     opts = SimulationOptions(record_interval=0.5, t_end=30.0)
     runs = [paper.run_for(s) for s in paper.schemes]
     covered = [r for r in runs if not lanes.lane_reason(r, opts)]
-    assert [r.label for r in covered] == ["SC-ESO", "ESO"]
+    assert [r.label for r in covered] == ["SC-ESO", "ESO", "HGO", "none"]
     a = simulate(runs, opts)  # default: the lanes where they cover the runs
     b = simulate(runs, opts, lanes=False)
     assert np.array_equal(a.accumulators, b.accumulators, equal_nan=True)
@@ -139,9 +139,18 @@ def test_vessel_counts_paths_disturbances_and_deltas(sc_eso):
     assert np.isfinite(a.accumulators[1, :5, 25]).all()
 
 
+@pytest.mark.parametrize("observer", [ESO(), HGO(2.0), HGO(7.5), NoObserver()])
+def test_every_observer_it_covers(sc_eso, observer):
+    runs = [replace(r, observer=observer) for r in [sc_eso, *_perturbed(1, seed=8)]]
+    runs[1] = replace(runs[1], nu0=np.array([[0.3, -0.1, 0.02]] * 3))  # HGO's init reads nu0
+    a = assert_same(runs, SimulationOptions(record_interval=0.25, t_end=20.0))
+    assert np.isfinite(a.accumulators).all()
+
+
 @pytest.mark.parametrize("period", [0.01, 0.05, 0.2])
-def test_sampled_data_control(sc_eso, period):
-    runs = [sc_eso, *_perturbed(2, seed=6)]
+@pytest.mark.parametrize("observer", [ESO(), HGO(3.0), NoObserver()])
+def test_sampled_data_control(sc_eso, period, observer):
+    runs = [replace(r, observer=observer) for r in [sc_eso, *_perturbed(2, seed=6)]]
     opts = SimulationOptions(record_interval=0.1, t_end=20.0, control_period=period)
     a = assert_same(runs, opts)
     assert np.isfinite(a.accumulators).all()
@@ -186,13 +195,30 @@ def test_progress_is_reported_per_chunk_and_adds_up(sc_eso):
     assert all(b[0] > a[0] for a, b in zip(seen, seen[1:], strict=False))
 
 
+@shoal.kernel
+def _zero_estimate(p, m, z, meas, theta_hat):
+    for j in range(3):
+        theta_hat[j] = 0.0
+
+
+@dataclass(frozen=True)
+class _OwnObserver(NoObserver):
+    """NoObserver's arithmetic with a kernel of its own: not one the lane kernel knows."""
+
+    def kernels(self):
+        k = NoObserver().kernels()
+        return ObserverKernels(k.init, _zero_estimate, k.derivative)
+
+
 def test_runs_it_does_not_cover_are_named(sc_eso):
     opts = SimulationOptions(t_end=1.0, record_interval=0)
+    beta = replace(sc_eso, observer=ESO(sc_eso.observer.gains, 0.7, (0.1, 0.1, 0.1)),
+                   label="beta 0.7")  # fmt: skip
+    with pytest.raises(ValueError, match=r"run 1 \(beta 0.7\).*not cover.*beta = 0.7"):
+        simulate([sc_eso, beta], opts, lanes=True)
     hgo = replace(sc_eso, observer=HGO(3.0), label="with HGO")
-    with pytest.raises(ValueError, match=r"run 1 \(with HGO\).*not cover.*HGO"):
-        simulate([sc_eso, hgo], opts, lanes=True)
-    beta = replace(sc_eso, observer=ESO(sc_eso.observer.gains, 0.7, (0.1, 0.1, 0.1)))
-    assert "beta" in lanes.lane_reason(beta, opts)
+    other = replace(sc_eso, observer=_OwnObserver(), label="own observer")
+    assert "_OwnObserver, not the built-in" in lanes.lane_reason(other, opts)
     # where it does not cover a run, the default takes the general engine: same numbers
     mixed = [sc_eso, hgo, beta]
     a = simulate(mixed, opts)

@@ -782,6 +782,17 @@ def test_spectra_by_hand():
     assert harris_spectrum(0.01, 0.0) == 0.0 and norsok_spectrum(0.01, 0.0) == 0.0
 
 
+@pytest.mark.parametrize("speed", [5e-324, 1e-310, 1e-300, 1e-12])
+def test_spectra_at_tiny_speeds_are_small_and_finite(speed):
+    """A subnormal speed (found by hypothesis: U_0 / 10 rounds to 0, and 0 ** -0.75 raised)
+    gives S ~ 0, with no error or warning."""
+    f = np.geomspace(1e-3, 1.0, 50)
+    with np.errstate(divide="raise", invalid="raise", over="raise"):
+        for spectrum in (harris_spectrum, norsok_spectrum):
+            s = spectrum(f, speed)
+            assert np.all(np.isfinite(s)) and np.all(s >= 0) and np.all(s <= 1e-6)
+
+
 def _band_integral(spectrum, low, high, speed):
     f = np.geomspace(low, high, 200_001)
     return float(np.trapezoid(spectrum(f, speed), f))

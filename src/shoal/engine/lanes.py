@@ -1,36 +1,39 @@
-"""The lane kernel: the ESO-backstepping closed loop for several vessels in lock-step (SIMD).
+"""The lane kernel: the backstepping closed loop for several vessels in lock-step (SIMD).
 
 The general engine (:mod:`shoal.engine.kernel`) advances one vessel at a time with scalar
 code. Vessels of an uncoupled scheme are independent given the leader, so a batch is
 embarrassingly parallel over (run, vessel) pairs. This kernel advances :data:`W` of them in
 lock-step: a *lane* is one vessel of one run, and a *block* is W lanes that share the time
 grid and therefore the leader's state and the disturbance's sines of time. One RK4 stage of
-the whole loop (leader -> formation -> measurement -> ESO estimate -> backstepping with the
-saturation function -> actuator clip -> plant -> ESO derivative) is one loop over the W
-lanes of a block, written so that LLVM vectorises it:
+the whole loop (leader -> formation -> measurement -> observer estimate -> backstepping with
+the saturation function -> actuator clip -> plant -> observer derivative) is one loop over
+the W lanes of a block, written so that LLVM vectorises it:
 
 - every per-lane value lives in one flat work buffer per block, row-major (quantity, lane),
   W a compile-time constant, so that all accesses are at constant distances;
-- the saturation functions, fal, the clip and the divergence check are branch-free (abs,
-  min, max, copysign and selects); no lane leaves early: a lane that fails the check is
-  flagged with its step and state and its block goes on;
+- the saturation kinds, fal, the clip, the observer kind and the divergence check are
+  branch-free (abs, min, max, copysign and selects: each lane computes every variant and
+  keeps its own); no lane leaves early: a lane that fails the check is flagged with its
+  step and state and its block goes on;
 - the sine and cosine of each lane's heading are libm's, as in the engine.
 
 It is the same arithmetic as the engine's, operation for operation and in the same order
-(:mod:`shoal.control.observers` ``_eso_*``, :mod:`shoal.control.controllers`
-``_backstepping``, :mod:`shoal.control.saturation`, :mod:`shoal.model.vessel`,
-:mod:`shoal.model.disturbances`, :mod:`shoal.guidance.formation`), with no fast-math, so it
-gives the engine's numbers bit for bit: metrics, records, divergence (time, vessel, state).
-The tests check that on the paper's scenario, perturbed batches, every saturation kind, both
-Cbar readings and diverging runs.
+(:mod:`shoal.control.observers` ``_eso_*``, ``_hgo_*``, ``_none_*``,
+:mod:`shoal.control.controllers` ``_backstepping``, :mod:`shoal.control.saturation`,
+:mod:`shoal.model.vessel`, :mod:`shoal.model.disturbances`, :mod:`shoal.guidance.formation`,
+:mod:`shoal.engine.kernel`), with no fast-math, so it gives the engine's numbers bit for
+bit: metrics, records, divergence (time, vessel, state). ``tests/test_lanes.py`` checks that
+on the paper's four schemes, perturbed batches, every saturation kind and observer, both
+Cbar readings, sampled-data control and diverging runs.
 
-What it covers (:func:`lane_reason` says why a run is not covered; :func:`shoal.engine.
-simulation.simulate` then uses the general engine): the built-in :class:`~shoal.control.
-observers.ESO` with beta = 0.5 and the built-in :class:`~shoal.control.controllers.
-Backstepping` (any saturation kind, gains, Cbar reading), continuous control, the paper's
-world (no conditions), a virtual-leader formation (not cooperative), and plants with the
-paper's C(nu) and linear damping. Blocks hold lanes of runs with the same leader path and
-the same disturbance frequencies.
+What it covers (:func:`lane_reason` says why a run is not covered, and
+:func:`shoal.engine.simulation.simulate` then takes the general engine): the built-in
+:class:`~shoal.control.observers.ESO` (beta = 0.5), :class:`~shoal.control.observers.HGO`
+and :class:`~shoal.control.observers.NoObserver` with the built-in
+:class:`~shoal.control.controllers.Backstepping` (any saturation kind, gains, Cbar reading),
+continuous or sampled-data control, the paper's world (no conditions), a virtual-leader
+formation (not cooperative), and plants with the paper's C(nu) and linear damping. Blocks
+hold lanes of runs with the same leader path and the same disturbance frequencies.
 """
 
 from __future__ import annotations
@@ -41,7 +44,14 @@ import numpy as np
 from numba import prange, types
 
 from shoal.control.controllers import Backstepping, _backstepping
-from shoal.control.observers import ESO, _eso_derivative, _eso_estimate, _eso_init
+from shoal.control.observers import (
+    _ESO_KERNELS,
+    _HGO_KERNELS,
+    _NONE_KERNELS,
+    ESO,
+    HGO,
+    NoObserver,
+)
 from shoal.engine.jit import kernel
 from shoal.engine.options import (
     _S_CTRL,
@@ -122,12 +132,14 @@ P_NET = 26  # Dc - G, per channel, per monomial (36)
 P_SINE = P_NET + 3 * N_MONO  # A cos(phase), A sin(phase) per channel and term (12)
 P_LO = P_SINE + 3 * N_SINE * 2  # tau_min (3)
 P_HI = P_LO + 3  # tau_max (3)
-P_OBS = P_HI + 3  # ESO: l1, l2, l3, d1, d2, d3, d1^(beta-1), d2^(beta-1), d3^(beta-1)
+P_OKIND = P_HI + 3  # the observer: 0 the ESO, 1 the HGO, 2 none (OBS_* below)
+P_OBS = P_OKIND + 1  # ESO: l1, l2, l3, d1, d2, d3, d1^(beta-1), d2^(beta-1), d3^(beta-1); HGO: Y
 P_CTRL = P_OBS + 9  # backstepping's parameter vector (kind, w, p, Kp, Kq, K, 1/(p-w))
 N_CTRL = 19
 N_PRM = P_CTRL + N_CTRL
 N_ROWS = R_PRM + N_PRM
 
+OBS_ESO, OBS_HGO, OBS_NONE = 0.0, 1.0, 2.0
 _TWO_PI = 2.0 * math.pi
 if N_SINE != 2:  # _time_terms_of reads two terms per channel
     raise ImportError(f"the lane kernel is written for 2 sine terms per channel, not {N_SINE}")
@@ -154,14 +166,25 @@ ADVANCE_SIGNATURE = types.void(
 # ---------------------------------------------------------------------------
 
 
+def observer_kind(obs) -> float | None:
+    """OBS_ESO, OBS_HGO or OBS_NONE for the built-in observers (their own kernels), else None."""
+    ok = tuple(obs.kernels())
+    if len(ok) > 3 and ok[3] is not None:  # a discrete update
+        return None
+    for cls, kernels, kind in ((ESO, _ESO_KERNELS, OBS_ESO), (HGO, _HGO_KERNELS, OBS_HGO),
+                               (NoObserver, _NONE_KERNELS, OBS_NONE)):  # fmt: skip
+        if isinstance(obs, cls) and ok[:3] == tuple(kernels)[:3]:
+            return kind
+    return None
+
+
 def lane_reason(run, options) -> str:
     """Why the lane kernel does not cover ``run`` under ``options`` ('' if it does)."""
     obs, ctrl = run.observer, run.controller
-    ok = obs.kernels()
-    if not (isinstance(obs, ESO) and tuple(ok)[:3] == (_eso_init, _eso_estimate, _eso_derivative)
-            and getattr(ok, "update", None) is None):  # fmt: skip
-        return f"its observer is {type(obs).__name__}, not the built-in ESO"
-    if obs.beta != 0.5:
+    kind = observer_kind(obs)
+    if kind is None:
+        return f"its observer is {type(obs).__name__}, not the built-in ESO, HGO or none"
+    if kind == OBS_ESO and obs.beta != 0.5:
         return f"its ESO has beta = {obs.beta:g} (the lane kernel has fal for beta = 0.5)"
     if not (isinstance(ctrl, Backstepping) and ctrl.kernel() is _backstepping):
         return f"its controller is {type(ctrl).__name__}, not the built-in Backstepping"
@@ -261,6 +284,17 @@ def _hoist(lead, tsin):
 
 
 @kernel
+def _mbar_mul(m11, m22, m23, m32, m33, c, s, y0, y1, y2):
+    """Mbar(psi) y = R M R^T y (vessel.mbar_mul)."""
+    b0 = c * y0 + s * y1
+    b1 = -s * y0 + c * y1
+    f0 = m11 * b0
+    f1 = m22 * b1 + m23 * y2
+    f2 = m32 * b1 + m33 * y2
+    return c * f0 - s * f1, s * f0 + c * f1, f2
+
+
+@kernel
 def _reference(wk, j, lead):
     """eta_d, eta_d_dot, eta_d_ddot of lane j (formation.desired_state) from the leader."""
     lr = lead[5]
@@ -290,10 +324,11 @@ def _wrap(d):
 
 
 @kernel(inline="always")
-def _command(wk, j, ld, x, y, psi, r, c, s, ed0, ed1, z30, z31, z32):
+def _command(wk, j, ld, x, y, psi, r, c, s, ed0, ed1, z10, z11, z12, z30, z31, z32):
     """The loop from the measurement to the actuator for lane j: theta_hat (observers.
-    _eso_estimate), the backstepping command (controllers._backstepping) and the clip
-    (Eq. 38). Returns eta_d (3), eta_e (3), v_e (3), tau_c (3), tau (3), theta_hat (3)."""
+    _eso_estimate, _hgo_estimate, _none_estimate), the backstepping command (controllers.
+    _backstepping) and the clip (Eq. 38). Returns eta_d (3), eta_e (3), v_e (3), tau_c (3),
+    tau (3), theta_hat (3)."""
     m11 = wk[(R_PRM + P_MN11) * W + j]
     m22 = wk[(R_PRM + P_MN22) * W + j]
     m23 = wk[(R_PRM + P_MN23) * W + j]
@@ -310,6 +345,14 @@ def _command(wk, j, ld, x, y, psi, r, c, s, ed0, ed1, z30, z31, z32):
     th0 = -(c * f0 - s * f1)
     th1 = -(s * f0 + c * f1)
     th2 = -f2
+    okind = wk[(R_PRM + P_OKIND) * W + j]
+    if okind != OBS_ESO:  # a select: theta_hat = xi - Y Mbar eta_dot (HGO), or 0
+        yg = wk[(R_PRM + P_OBS) * W + j]
+        a0, a1, a2 = _mbar_mul(m11, m22, m23, m32, m33, c, s, ed0, ed1, r)
+        hgo = okind == OBS_HGO
+        th0 = z10 - yg * a0 if hgo else 0.0
+        th1 = z11 - yg * a1 if hgo else 0.0
+        th2 = z12 - yg * a2 if hgo else 0.0
     q = R_PRM + P_CTRL  # kind, w (3), p (3), Kp (3), Kq (3), K (3), 1 / (p - w) (3)
     kind = wk[q * W + j]
     w0 = wk[(q + 1) * W + j]
@@ -412,25 +455,27 @@ def _plant_rates(wk, j, u, v, r, ta0, ta1, ta2, ts):
 
 
 @kernel(inline="always")
-def _eso_rates(wk, j, kout, z10, z11, z12, z20, z21, z22, z30, z31, z32, m0, m1, m2, c, s,
-               ed0, ed1, r, ta0, ta1, ta2):  # fmt: skip
-    """dz/dt of lane j's ESO (observers._eso_derivative) into rows kout + 6 .. kout + 14, for
-    the measurement (m0, m1, m2, eta_dot = (ed0, ed1, r), c, s) and the force ta:
-    G + B tau = Mbar^-1 (R tau - Cbar(eta_dot) eta_dot), fal for the three deltas."""
+def _observer_rates(wk, j, kout, z10, z11, z12, z20, z21, z22, z30, z31, z32, m0, m1, m2, c,
+                    s, ed0, ed1, r, ta0, ta1, ta2):  # fmt: skip
+    """The observer's state derivative for lane j into rows kout + 6 .. kout + 14, for the
+    measurement (m0, m1, m2, eta_dot = (ed0, ed1, r), c, s) and the force ta: the ESO's
+    (observers._eso_derivative: G + B tau = Mbar^-1 (R tau - Cbar(eta_dot) eta_dot), fal
+    for the three deltas), the HGO's (three states) or none; both are computed and the lane's
+    observer selects (the loop stays branch-free)."""
     m11 = wk[(R_PRM + P_MN11) * W + j]
     m22 = wk[(R_PRM + P_MN22) * W + j]
     m32 = wk[(R_PRM + P_MN32) * W + j]
     full = wk[(R_PRM + P_CBAR) * W + j] > 0.5
-    yb0 = c * ed0 + s * ed1
-    yb1 = -s * ed0 + c * ed1
-    sy0 = -r * yb1
-    sy1 = r * yb0
+    eb0 = c * ed0 + s * ed1
+    eb1 = -s * ed0 + c * ed1
+    sy0 = -r * eb1
+    sy1 = r * eb0
     f0 = -m11 * sy0
     f1 = -m22 * sy1
     f2 = -m32 * sy1
-    f0 = f0 + -m22 * yb1 * r if full else f0
-    f1 = f1 + m11 * yb0 * r if full else f1
-    f2 = f2 + (m22 * yb1 * yb0 - m11 * yb0 * yb1) if full else f2
+    f0 = f0 + -m22 * eb1 * r if full else f0
+    f1 = f1 + m11 * eb0 * r if full else f1
+    f2 = f2 + (m22 * eb1 * eb0 - m11 * eb0 * eb1) if full else f2
     cc0 = c * f0 - s * f1
     cc1 = s * f0 + c * f1
     rt0 = c * ta0 - s * ta1
@@ -466,15 +511,37 @@ def _eso_rates(wk, j, kout, z10, z11, z12, z20, z21, z22, z30, z31, z32, m0, m1,
     big0 = math.copysign(math.sqrt(a0), o0) if a0 > dmin else 0.0
     big1 = math.copysign(math.sqrt(a1), o1) if a1 > dmin else 0.0
     big2 = math.copysign(math.sqrt(a2), o2) if a2 > dmin else 0.0
-    wk[(kout + 6) * W + j] = z20 - l1 * (big0 if a0 > dl1 else o0 * fl1)
-    wk[(kout + 7) * W + j] = z21 - l1 * (big1 if a1 > dl1 else o1 * fl1)
-    wk[(kout + 8) * W + j] = z22 - l1 * (big2 if a2 > dl1 else o2 * fl1)
-    wk[(kout + 9) * W + j] = z30 + gb0 - l2 * (big0 if a0 > dl2 else o0 * fl2)
-    wk[(kout + 10) * W + j] = z31 + gb1 - l2 * (big1 if a1 > dl2 else o1 * fl2)
-    wk[(kout + 11) * W + j] = z32 + gb2 - l2 * (big2 if a2 > dl2 else o2 * fl2)
-    wk[(kout + 12) * W + j] = -l3 * (big0 if a0 > dl3 else o0 * fl3)
-    wk[(kout + 13) * W + j] = -l3 * (big1 if a1 > dl3 else o1 * fl3)
-    wk[(kout + 14) * W + j] = -l3 * (big2 if a2 > dl3 else o2 * fl3)
+    # the HGO (observers._hgo_derivative), xi in rows 6..8: a = Mbar eta_dot, md = Mbar_dot
+    # eta_dot (vessel.mbar_dot_mul), xi_dot = -Y (xi - Y a) + Y (R tau - Cbar eta_dot + md)
+    m23 = wk[(R_PRM + P_MN23) * W + j]
+    m33 = wk[(R_PRM + P_MN33) * W + j]
+    yg = wk[q * W + j]
+    h0, h1, h2 = _mbar_mul(m11, m22, m23, m32, m33, c, s, ed0, ed1, r)
+    mb0 = m11 * eb0
+    mb1 = m22 * eb1 + m23 * r
+    t0 = -r * mb1 - m11 * sy0
+    t1 = r * mb0 - m22 * sy1
+    md0 = c * t0 - s * t1
+    md1 = s * t0 + c * t1
+    md2 = -m32 * sy1
+    x0 = -yg * (z10 - yg * h0) + yg * (rt0 - cc0 + md0)
+    x1 = -yg * (z11 - yg * h1) + yg * (rt1 - cc1 + md1)
+    x2 = -yg * (z12 - yg * h2) + yg * (ta2 - f2 + md2)
+    okind = wk[(R_PRM + P_OKIND) * W + j]
+    eso = okind == OBS_ESO
+    hgo = okind == OBS_HGO
+    wk[(kout + 6) * W + j] = (z20 - l1 * (big0 if a0 > dl1 else o0 * fl1)) if eso else (
+        x0 if hgo else 0.0)  # fmt: skip
+    wk[(kout + 7) * W + j] = (z21 - l1 * (big1 if a1 > dl1 else o1 * fl1)) if eso else (
+        x1 if hgo else 0.0)  # fmt: skip
+    wk[(kout + 8) * W + j] = (z22 - l1 * (big2 if a2 > dl1 else o2 * fl1)) if eso else (
+        x2 if hgo else 0.0)  # fmt: skip
+    wk[(kout + 9) * W + j] = (z30 + gb0 - l2 * (big0 if a0 > dl2 else o0 * fl2)) if eso else 0.0
+    wk[(kout + 10) * W + j] = (z31 + gb1 - l2 * (big1 if a1 > dl2 else o1 * fl2)) if eso else 0.0
+    wk[(kout + 11) * W + j] = (z32 + gb2 - l2 * (big2 if a2 > dl2 else o2 * fl2)) if eso else 0.0
+    wk[(kout + 12) * W + j] = (-l3 * (big0 if a0 > dl3 else o0 * fl3)) if eso else 0.0
+    wk[(kout + 13) * W + j] = (-l3 * (big1 if a1 > dl3 else o1 * fl3)) if eso else 0.0
+    wk[(kout + 14) * W + j] = (-l3 * (big2 if a2 > dl3 else o2 * fl3)) if eso else 0.0
 
 
 @kernel(inline="always")
@@ -518,6 +585,9 @@ def _stage(wk, lead, tsin, kin, h, kout):
         u = wk[(R_X + 3) * W + j] + h * wk[(kin + 3) * W + j]
         v = wk[(R_X + 4) * W + j] + h * wk[(kin + 4) * W + j]
         r = wk[(R_X + 5) * W + j] + h * wk[(kin + 5) * W + j]
+        z10 = wk[(R_X + 6) * W + j] + h * wk[(kin + 6) * W + j]
+        z11 = wk[(R_X + 7) * W + j] + h * wk[(kin + 7) * W + j]
+        z12 = wk[(R_X + 8) * W + j] + h * wk[(kin + 8) * W + j]
         z30 = wk[(R_X + 12) * W + j] + h * wk[(kin + 12) * W + j]
         z31 = wk[(R_X + 13) * W + j] + h * wk[(kin + 13) * W + j]
         z32 = wk[(R_X + 14) * W + j] + h * wk[(kin + 14) * W + j]
@@ -527,7 +597,7 @@ def _stage(wk, lead, tsin, kin, h, kout):
         ed0 = c * u - s * v
         ed1 = s * u + c * v
         rf0, rf1, rf2, e0, e1, e2, ve0, ve1, ve2, tc0, tc1, tc2, ta0, ta1, ta2, th0, th1, th2 = (
-            _command(wk, j, ld, x, y, psi, r, c, s, ed0, ed1, z30, z31, z32)
+            _command(wk, j, ld, x, y, psi, r, c, s, ed0, ed1, z10, z11, z12, z30, z31, z32)
         )
         a0, a1, a2 = _plant_rates(wk, j, u, v, r, ta0, ta1, ta2, ts)
         wk[(kout + 0) * W + j] = ed0
@@ -536,10 +606,7 @@ def _stage(wk, lead, tsin, kin, h, kout):
         wk[(kout + 3) * W + j] = a0
         wk[(kout + 4) * W + j] = a1
         wk[(kout + 5) * W + j] = a2
-        _eso_rates(wk, j, kout,
-                   wk[(R_X + 6) * W + j] + h * wk[(kin + 6) * W + j],
-                   wk[(R_X + 7) * W + j] + h * wk[(kin + 7) * W + j],
-                   wk[(R_X + 8) * W + j] + h * wk[(kin + 8) * W + j],
+        _observer_rates(wk, j, kout, z10, z11, z12,
                    wk[(R_X + 9) * W + j] + h * wk[(kin + 9) * W + j],
                    wk[(R_X + 10) * W + j] + h * wk[(kin + 10) * W + j],
                    wk[(R_X + 11) * W + j] + h * wk[(kin + 11) * W + j],
@@ -566,7 +633,8 @@ def _sample(wk, lead, tsin):
         ed0 = c * u - s * v
         ed1 = s * u + c * v
         _, _, _, _, _, _, ve0, ve1, ve2, tc0, tc1, tc2, ta0, ta1, ta2, th0, th1, th2 = _command(
-            wk, j, ld, x, y, psi, r, c, s, ed0, ed1, wk[(R_X + 12) * W + j],
+            wk, j, ld, x, y, psi, r, c, s, ed0, ed1, wk[(R_X + 6) * W + j],
+            wk[(R_X + 7) * W + j], wk[(R_X + 8) * W + j], wk[(R_X + 12) * W + j],
             wk[(R_X + 13) * W + j], wk[(R_X + 14) * W + j],
         )  # fmt: skip
         hd = R_HELD
@@ -618,7 +686,7 @@ def _stage_held(wk, lead, tsin, kin, h, kout):
         wk[(kout + 3) * W + j] = a0
         wk[(kout + 4) * W + j] = a1
         wk[(kout + 5) * W + j] = a2
-        _eso_rates(wk, j, kout,
+        _observer_rates(wk, j, kout,
                    wk[(R_X + 6) * W + j] + h * wk[(kin + 6) * W + j],
                    wk[(R_X + 7) * W + j] + h * wk[(kin + 7) * W + j],
                    wk[(R_X + 8) * W + j] + h * wk[(kin + 8) * W + j],
@@ -1004,8 +1072,20 @@ def pack_lanes(runs, options) -> LanePack:
                 prm[P_SINE + 2 * k + 1, lane] = as_
             prm[P_LO : P_LO + 3, lane] = run.tau_min[v]
             prm[P_HI : P_HI + 3, lane] = run.tau_max[v]
-            prm[P_OBS : P_OBS + 3, lane] = obs_p[0:3]
-            prm[P_OBS + 3 : P_OBS + 9, lane] = obs_p[4:10]
+            okind = observer_kind(run.observer)
+            prm[P_OKIND, lane] = okind
+            if okind == OBS_ESO:
+                prm[P_OBS : P_OBS + 3, lane] = obs_p[0:3]
+                prm[P_OBS + 3 : P_OBS + 9, lane] = obs_p[4:10]
+            elif okind == OBS_HGO:
+                prm[P_OBS, lane] = obs_p[0]
+            # the observer's own init (kernel.start_batch), at the measurement of x0
+            psi, u, vv = run.eta0[v][2], run.nu0[v][0], run.nu0[v][1]
+            c, s_ = math.cos(psi), math.sin(psi)
+            meas = np.array([*run.eta0[v], c * u - s_ * vv, s_ * u + c * vv, run.nu0[v][2], c, s_])
+            z = np.zeros(run.observer.n_states)
+            run.observer.kernels()[0](obs_p, mn, meas, z)
+            x0[6 : 6 + z.size, lane] = z
             prm[P_CTRL : P_CTRL + N_CTRL, lane] = ctrl_p
             x0[0:3, lane] = run.eta0[v]
             x0[3:6, lane] = run.nu0[v]
@@ -1029,11 +1109,9 @@ def pack_lanes(runs, options) -> LanePack:
 
 
 def start_lanes(pack: LanePack) -> None:
-    """Initial state (kernel.start_batch): z1(0) = eta(0), z2(0) = z3(0) = 0 (the ESO's
-    init), empty accumulators (time_formed and time_left -1), no failure."""
+    """Initial state (kernel.start_batch; the observer's, from its init, is in place): empty
+    accumulators (time_formed and time_left -1), no failure."""
     w = pack.work.reshape(pack.work.shape[0], N_ROWS, W)
-    w[:, R_X + 6 : R_X + 9] = w[:, R_X : R_X + 3]
-    w[:, R_X + 9 : R_X + NX] = 0.0
     w[:, R_ZERO : R_ZERO + NX] = 0.0
     w[:, R_ACC : R_ACC + N_METRICS] = 0.0
     w[:, R_ACC + 29] = -1.0

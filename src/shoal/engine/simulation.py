@@ -12,7 +12,10 @@ so plant, observer and controller are integrated together with classical
 observer and controller run every ``control_period`` with the command held in between
 (sampled-data control; see :mod:`shoal.engine.kernel`). Runs are independent and are
 spread over all cores (``numba.prange``); each scheme (observer and controller kernels)
-has its own compiled kernel (:mod:`shoal.engine.codegen`), cached on disk.
+has its own compiled kernel (:mod:`shoal.engine.codegen`), cached on disk. Runs of the
+built-in schemes (ESO, HGO or no observer with backstepping, without conditions or a
+network) go through the lane kernel instead (:mod:`shoal.engine.lanes`): four vessels at
+once in SIMD lanes, with the same numbers bit for bit.
 
 At every step the engine accumulates metrics (trapezoidal rule over the steps,
 see :mod:`shoal.report.metrics`) and, every ``record_interval``, records eta, nu,

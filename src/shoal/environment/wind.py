@@ -399,8 +399,9 @@ def harris_spectrum(
     f = np.asarray(f, dtype=float)
     if mean_speed <= 0:
         return np.zeros_like(f)
-    x = length * f / mean_speed
-    return 4.0 * kappa * length * mean_speed / (2.0 + x * x) ** (5.0 / 6.0)
+    with np.errstate(over="ignore"):  # a tiny speed: x overflows to inf and S to 0, its limit
+        x = length * f / mean_speed
+        return 4.0 * kappa * length * mean_speed / (2.0 + x * x) ** (5.0 / 6.0)
 
 
 def norsok_spectrum(f: np.ndarray, mean_speed: float, z: float = 10.0) -> np.ndarray:
@@ -418,11 +419,13 @@ def norsok_spectrum(f: np.ndarray, mean_speed: float, z: float = 10.0) -> np.nda
         S(f) ((m/s)^2 / Hz).
     """
     f = np.asarray(f, dtype=float)
-    if mean_speed <= 0:
+    u = mean_speed / 10.0
+    if u <= 0:  # also a subnormal speed whose tenth rounds to 0: S is 0 to double precision
         return np.zeros_like(f)
     n = 0.468
-    x = 172.0 * f * (z / 10.0) ** (2.0 / 3.0) * (mean_speed / 10.0) ** -0.75
-    return 320.0 * (mean_speed / 10.0) ** 2 * (z / 10.0) ** 0.45 / (1.0 + x**n) ** (5.0 / (3.0 * n))
+    with np.errstate(over="ignore"):  # a tiny speed: the denominator overflows, S -> 0
+        x = 172.0 * f * (z / 10.0) ** (2.0 / 3.0) * u**-0.75
+        return 320.0 * u**2 * (z / 10.0) ** 0.45 / (1.0 + x**n) ** (5.0 / (3.0 * n))
 
 
 # --- Coefficients (NumPy) ----------------------------------------------------------------------
