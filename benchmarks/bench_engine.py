@@ -264,11 +264,14 @@ def main() -> None:
     sampled = replace(opts, control_period=0.05)
     simulate(run, sampled)
     t_sampled = time_best(lambda: simulate(run, sampled), 9)
+    simulate(run, sampled, lanes=False)
+    t_sampled_g = time_best(lambda: simulate(run, sampled, lanes=False), 9)
     figures.update(sampled_run_s=t_sampled, sampled_vs_continuous=t_sampled / t_one,
-                   sampled_vs_continuous_general=t_sampled / t_general)  # fmt: skip
-    print(f"sampled-data control at T_c = 0.05 s (general engine): {1e3 * t_sampled:.1f} ms a "
-          f"paper run, {t_sampled / t_general:.2f}x continuous control's time on the general "
-          f"engine, {t_sampled / t_one:.2f}x on the lanes")  # fmt: skip
+                   sampled_general_run_s=t_sampled_g,
+                   sampled_vs_continuous_general=t_sampled_g / t_general)  # fmt: skip
+    print(f"sampled-data control at T_c = 0.05 s: {1e3 * t_sampled:.1f} ms a paper run, "
+          f"{t_sampled / t_one:.2f}x continuous control's time (lanes); on the general engine "
+          f"{1e3 * t_sampled_g:.1f} ms, {t_sampled_g / t_general:.2f}x")  # fmt: skip
 
     if not args.skip_10k:
         mem = []

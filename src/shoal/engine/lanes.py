@@ -119,9 +119,9 @@ R_DEAD = R_FAIL + N_FAIL  # 1.0 once the lane (or its run) has stopped
 R_HELD = R_DEAD + 1  # sampled control: the values held between samples (H_* below)
 H_MEAS, H_TH, H_COUT, H_TAU = 0, 8, 11, 17  # meas (8), theta_hat, output (6), tau
 N_HELD = 20
-R_SCR = R_HELD + N_HELD  # the block's scratch: the leader's state (11), sin and cos of omega t (12)
-S_LEAD, S_TSIN = 0, 12
-R_PRM = R_SCR + 6  # the lane's parameters (P_* below)
+R_PRM = R_HELD + N_HELD  # the lane's parameters (P_* below)
+S_LEAD, S_TSIN = 0, 12  # the time-only terms (time_table): the leader (11), sin and cos (12)
+N_TIME = 24
 P_EPS = 0  # formation offset (3)
 P_MP11, P_MP22, P_DP11, P_DP22, P_DP23, P_DP32, P_DP33 = range(3, 10)  # plant M, D
 P_IP11, P_IP22, P_IP23, P_IP32, P_IP33 = range(10, 15)  # plant M^-1
@@ -150,10 +150,7 @@ ADVANCE_SIGNATURE = types.void(
     types.int64,  # n1: one past the last
     _BLOCKS,  # work (n_blocks, N_ROWS * W)
     types.float64[::1],  # settings (SimulationOptions.settings_vector)
-    types.float64[::1],  # omega (3 * N_SINE): the disturbance's frequencies, shared
-    types.float64[:, ::1],  # path table
-    types.int64,  # segments
-    types.float64,  # speed
+    types.float64[:, :, ::1],  # tt (n1 - n0, 3, N_TIME): the time-only terms (time_table)
     types.int64[::1],  # lane_run: each lane's run (-1: padding)
     types.int64[::1],  # lane_vessel
     types.float64[:, :, :, ::1],  # records (R, n_rec, V, 27)
@@ -889,9 +886,10 @@ def _record(wk, r_i, lane0, lane_run, lane_vessel, records):
 
 
 @kernel
-def _time_terms(table, n_seg, speed, omega, t, lead, tsin):
-    """The block's time-only terms at t: the leader's state and sin, cos of omega t."""
-    leader_state(table, n_seg, speed, t, lead)
+def _time_terms(table, n_seg, speed, omega, t, out):
+    """The time-only terms at t into out (24): the leader's state (11, at S_LEAD) and sin,
+    cos of omega t per disturbance term (12, at S_TSIN)."""
+    leader_state(table, n_seg, speed, t, out[S_LEAD : S_LEAD + LEADER_SIZE])
     last = np.nan
     sw = 0.0
     cw = 1.0
@@ -900,8 +898,28 @@ def _time_terms(table, n_seg, speed, omega, t, lead, tsin):
             sw = math.sin(omega[k] * t)
             cw = math.cos(omega[k] * t)
             last = omega[k]
-        tsin[2 * k] = sw
-        tsin[2 * k + 1] = cw
+        out[S_TSIN + 2 * k] = sw
+        out[S_TSIN + 2 * k + 1] = cw
+
+
+@kernel
+def time_table(n0, n1, settings, omega, table, n_seg, speed, tt):
+    """The time-only terms of steps n0 .. n1 - 1 at their three stage times (t, t + dt/2,
+    t + dt), shape (n1 - n0, 3, N_TIME): computed once per chunk for every block (they
+    share the time grid). A step's end is often the next step's start (same float): then
+    the values are copied."""
+    dt = settings[_S_DT]
+    h2 = 0.5 * dt
+    for n in range(n0, n1):
+        t = n * dt
+        k = n - n0
+        if k > 0 and (n - 1) * dt + dt == t:
+            for i in range(N_TIME):
+                tt[k, 0, i] = tt[k - 1, 2, i]
+        else:
+            _time_terms(table, n_seg, speed, omega, t, tt[k, 0])
+        _time_terms(table, n_seg, speed, omega, t + h2, tt[k, 1])
+        _time_terms(table, n_seg, speed, omega, t + dt, tt[k, 2])
 
 
 @kernel
@@ -914,22 +932,20 @@ def _stage_of(every, wk, lead, tsin, kin, h, kout):
 
 
 @kernel
-def _advance_block(n0, n1, wk, settings, omega, table, n_seg, speed, lane0, lane_run,
-                   lane_vessel, records, xy):  # fmt: skip
-    """Advance one block from step n0 to n1 (exclusive): the engine's step loop for W lanes."""
+def _advance_block(n0, n1, wk, settings, tt, lane0, lane_run, lane_vessel, records,
+                   xy):  # fmt: skip
+    """Advance one block from step n0 to n1 (exclusive): the engine's step loop for W lanes,
+    with the time-only terms from :func:`time_table`."""
     dt = settings[_S_DT]
     n_steps = int(settings[_S_NSTEPS])
     rec_every = int(settings[_S_REC])
     h2 = 0.5 * dt
-    scr = R_SCR * W
-    lead = wk[scr + S_LEAD : scr + S_LEAD + LEADER_SIZE]
-    tsin = wk[scr + S_TSIN : scr + S_TSIN + 6 * N_SINE]
-    t_of = np.nan  # the time lead and tsin hold (a step's end is often the next's start)
     every = int(settings[_S_CTRL])
     for n in range(n0, n1):
         t = n * dt
-        if t != t_of:
-            _time_terms(table, n_seg, speed, omega, t, lead, tsin)
+        row = tt[n - n0]
+        lead = row[0, S_LEAD : S_LEAD + LEADER_SIZE]
+        tsin = row[0, S_TSIN : S_TSIN + 6 * N_SINE]
         if every > 0 and n % every == 0:
             _sample(wk, lead, tsin)
         _stage_of(every, wk, lead, tsin, R_ZERO, 0.0, R_K1)
@@ -939,11 +955,12 @@ def _advance_block(n0, n1, wk, settings, omega, table, n_seg, speed, lane0, lane
             _record(wk, n // rec_every, lane0, lane_run, lane_vessel, records)
         if n == n_steps:
             break
-        _time_terms(table, n_seg, speed, omega, t + h2, lead, tsin)
+        lead = row[1, S_LEAD : S_LEAD + LEADER_SIZE]
+        tsin = row[1, S_TSIN : S_TSIN + 6 * N_SINE]
         _stage_of(every, wk, lead, tsin, R_K1, h2, R_K2)
         _stage_of(every, wk, lead, tsin, R_K2, h2, R_K3)
-        t_of = t + dt
-        _time_terms(table, n_seg, speed, omega, t_of, lead, tsin)
+        lead = row[2, S_LEAD : S_LEAD + LEADER_SIZE]
+        tsin = row[2, S_TSIN : S_TSIN + 6 * N_SINE]
         _stage_of(every, wk, lead, tsin, R_K3, dt, R_K4)
         h6 = dt / 6.0
         for k in range(NX):
@@ -957,8 +974,7 @@ def _advance_block(n0, n1, wk, settings, omega, table, n_seg, speed, lane0, lane
 
 
 @kernel(parallel=True, _nrt=True)
-def advance_lanes(n0, n1, work, settings, omega, table, n_seg, speed, lane_run, lane_vessel,
-                  records, xy):  # fmt: skip
+def advance_lanes(n0, n1, work, settings, tt, lane_run, lane_vessel, records, xy):
     """Advance every block that has a live lane from step n0 to n1 (exclusive); arguments:
     :data:`ADVANCE_SIGNATURE` (compiled at the first call, not at import: importing the
     engine stays cheap)."""
@@ -968,8 +984,7 @@ def advance_lanes(n0, n1, work, settings, omega, table, n_seg, speed, lane_run, 
         for j in range(W):
             live = live | (wk[R_DEAD * W + j] < 0.5)
         if live:
-            _advance_block(n0, n1, wk, settings, omega, table, n_seg, speed, b * W, lane_run,
-                           lane_vessel, records, xy)  # fmt: skip
+            _advance_block(n0, n1, wk, settings, tt, b * W, lane_run, lane_vessel, records, xy)
 
 
 @kernel
@@ -1177,15 +1192,17 @@ def simulate_lanes(runs, options, records, acc, status, failure, threads, on_chu
         # about 0.1 s of work per call, and at most 2^20 positions held (16 MiB)
         step = max(1, min(int(0.1 / (0.15e-6 * -(-n_blocks * W // max(threads, 1)))),
                           (1 << 20) // lanes))  # fmt: skip
+        step = max(1, min(step, (1 << 20) // (3 * N_TIME)))
         xy = np.empty((lanes, min(step, n_eval), 2))
+        tt = np.empty((min(step, n_eval), 3, N_TIME))
         numba.set_num_threads(max(1, min(threads, n_blocks)))
         n1 = 0
         while n1 < n_eval:
             n0, n1 = n1, min(n1 + step, n_eval)
             t0 = _time.perf_counter()
+            time_table(n0, n1, settings, pack.omega, pack.table, len(pack.table), pack.speed, tt)
             with numba.parallel_chunksize(1):
-                advance_lanes(n0, n1, pack.work, settings, pack.omega, pack.table,
-                              len(pack.table), pack.speed, pack.lane_run, pack.lane_vessel,
+                advance_lanes(n0, n1, pack.work, settings, tt, pack.lane_run, pack.lane_vessel,
                               p_rec, xy)  # fmt: skip
             fail = pack.rows(R_FAIL, N_FAIL)
             new = (fail[0, : n_r * n_v] >= n0).reshape(n_r, n_v)
