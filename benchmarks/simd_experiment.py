@@ -41,8 +41,11 @@ and one sine frequency; :func:`pack_lanes` refuses anything else, naming it.
 
 The benchmark (``main``) measures in one run, on the same batch of perturbed paper
 runs and the same number of threads: the C yardstick (when given, a script printing
-``c_single_ms=... c_batch_runs_per_s=...``), shoal's engine (``simulate`` with records
-off), and this kernel at each W; three rounds, best and median.
+``c_single_ms=... c_batch_runs_per_s=...``), shoal's general engine (``simulate`` with
+records off and ``lanes=False``), shoal's lane kernel (:mod:`shoal.engine.lanes`, which
+grew out of this experiment: the same structure with libm's sin and cos, every metric and
+the general disturbance, saturation kinds and observers), and this kernel at each W;
+three rounds, best and median.
 """
 
 from __future__ import annotations
@@ -905,7 +908,8 @@ def main(argv=None) -> None:
 
     runs = perturbed_runs(args.batch)
     packed = pack_lanes(runs, opts)
-    simulate(runs[:2], opts)  # load the engine's kernel
+    simulate(runs[:2], opts, lanes=False)  # load the engine's kernels
+    simulate(runs[:2], opts)
     rates: dict[str, list[float]] = {}
     c_single = []
     last_acc = {}
@@ -915,8 +919,11 @@ def main(argv=None) -> None:
             rates.setdefault("C", []).append(c["c_batch_runs_per_s"])
             c_single.append(c["c_single_ms"])
         t0 = time.perf_counter()
-        res = simulate(runs, opts)
+        res = simulate(runs, opts, lanes=False)
         rates.setdefault("engine", []).append(args.batch / (time.perf_counter() - t0))
+        t0 = time.perf_counter()
+        simulate(runs, opts)
+        rates.setdefault("lanes", []).append(args.batch / (time.perf_counter() - t0))
         eng = engine_metrics(res)
         for w, fm, lm in variants:
             name = _name(w, fm, lm)
@@ -934,7 +941,10 @@ def main(argv=None) -> None:
         figures["c_single_ms"] = c_single
         print(f"  C yardstick ({args.c_yardstick}): {_fmt(rates['C'])}; one run best "
               f"{min(c_single):.1f} ms")  # fmt: skip
-    print(f"  shoal engine (simulate, records off): {_fmt(rates['engine'])}")
+    print(f"  shoal's general engine (simulate, lanes=False, records off): "
+          f"{_fmt(rates['engine'])}")  # fmt: skip
+    print(f"  shoal's lane kernel (simulate, records off; bit-identical to the general engine): "
+          f"{_fmt(rates['lanes'])}")  # fmt: skip
     best_name = max((k for k in rates if k.startswith("W=")), key=lambda k: max(rates[k]))
     for name in [k for k in rates if k.startswith("W=")]:
         r = rates[name]

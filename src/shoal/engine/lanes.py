@@ -811,11 +811,11 @@ def _check_accumulate(wk, settings, n, t, weight, lane0, lane_run, xy, n0):
                 wk[(R_X + k) * W + j] if fails else wk[(R_FAIL + 2 + k) * W + j]
             )
         wk[R_DEAD * W + j] = 1.0 if fails else wk[R_DEAD * W + j]
+    for j in range(W):  # the positions, for the fleet's distances (a scatter: its own loop)
+        xy[lane0 + j, n - n0, 0] = wk[(R_X + 0) * W + j]
+        xy[lane0 + j, n - n0, 1] = wk[(R_X + 1) * W + j]
     for j in range(W):  # branch-free: the values of a stopped lane are kept
         live = wk[R_DEAD * W + j] < 0.5
-        lane = lane0 + j
-        xy[lane, n - n0, 0] = wk[(R_X + 0) * W + j]
-        xy[lane, n - n0, 1] = wk[(R_X + 1) * W + j]
         o = R_OUT
         a = R_ACC
         ex = wk[(o + O_E) * W + j]
@@ -1161,12 +1161,19 @@ def lanes_ready() -> bool:
         return False
 
 
-def simulate_lanes(runs, options, records, acc, status, failure, threads, on_chunk=None):
+_BLOCK_STEP_SECONDS = 0.6e-6
+"""Kernel time of one block's RK4 step on one core (the paper's run: about 25 ms for 31,416
+steps); only for the chunk sizes."""
+
+
+def simulate_lanes(runs, options, records, acc, status, failure, threads, on_chunk=None,
+                   chunk_seconds=0.1):  # fmt: skip
     """Simulate ``runs`` (all covered, one vessel count) with the lane kernel, writing the
     engine's outputs in place: ``records`` (R, n_rec, V, 27), ``acc`` (R, V, N_METRICS),
     ``status`` (R,), ``failure`` (R, 9). The runs go to blocks by :func:`leader_key`; each
-    pack advances a chunk of steps per call (``on_chunk(run_steps)`` after each, for
-    progress and signals). Returns the seconds spent in the kernels."""
+    pack advances a chunk of steps per call, about ``chunk_seconds`` of kernel time
+    (``on_chunk(run_steps)`` after each, for progress and signals). Returns the seconds
+    spent in the kernels."""
     import time as _time
 
     import numba
@@ -1189,9 +1196,9 @@ def simulate_lanes(runs, options, records, acc, status, failure, threads, on_chu
         p_fail = np.full((n_r, 9), np.nan)
         min_dist = np.full((n_r, n_v), np.inf)
         run_lane0 = np.arange(n_r, dtype=np.int64) * n_v
-        # about 0.1 s of work per call, and at most 2^20 positions held (16 MiB)
-        step = max(1, min(int(0.1 / (0.15e-6 * -(-n_blocks * W // max(threads, 1)))),
-                          (1 << 20) // lanes))  # fmt: skip
+        # about chunk_seconds of work per call, at most 2^20 positions and time terms held
+        per_step = _BLOCK_STEP_SECONDS * -(-n_blocks // max(threads, 1))
+        step = max(1, min(int(chunk_seconds / per_step), (1 << 20) // lanes))
         step = max(1, min(step, (1 << 20) // (3 * N_TIME)))
         xy = np.empty((lanes, min(step, n_eval), 2))
         tt = np.empty((min(step, n_eval), 3, N_TIME))

@@ -337,7 +337,7 @@ def simulate(
                         progress(done, total)
 
                 wall += simulate_lanes(grp, options, g_rec, g_acc, g_status, g_fail, threads,
-                                       on_chunk)  # fmt: skip
+                                       on_chunk, _CHUNK_SECONDS)  # fmt: skip
                 if not whole:
                     for k, i in enumerate(idx):
                         records[i, :, :n_v, :N_CHANNELS] = g_rec[k]
