@@ -40,6 +40,8 @@ _KERNEL_MODULES = (
     "engine/rng.py",
     "engine/network.py",
     "engine/lanes.py",
+    "engine/lane_stage.py",
+    "engine/lane_step.py",
     "guidance/avoidance.py",
     "environment/wind.py",
     "environment/waves.py",
