@@ -88,7 +88,7 @@ ADVANCE_SIGNATURE = types.void(
 )
 
 
-@kernel
+@kernel(inline="always")
 def _theta(wk, j):
     """theta = R tau - Mbar eta_ddot - Cbar(eta_dot) eta_dot at the first stage (kernel._outputs),
     eta_ddot = R (S(r) nu + nu_dot)."""
@@ -138,14 +138,14 @@ def _theta(wk, j):
     return (c * t0 - s * t1 - mb0 - cb0, s * t0 + c * t1 - mb1 - cb1, t2 - mb2 - f2)
 
 
-@kernel
+@kernel(inline="always")
 def _add(wk, row, j, x, cond):
     """wk[row, j] += x where cond (a select, so that the lane loop stays branch-free)."""
     old = wk[row * W + j]
     wk[row * W + j] = old + x if cond else old
 
 
-@kernel
+@kernel(inline="always")
 def _put(wk, row, j, x, cond):
     """wk[row, j] = x where cond."""
     old = wk[row * W + j]
