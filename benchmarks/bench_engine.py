@@ -100,6 +100,17 @@ print(json.dumps({"import_s": t1 - t0, "first_run_s": t2 - t1, "schemes": len(fn
 
 MEMORY_CHILD = r"""
 import json, resource, sys
+
+def peak_mib():
+    # VmHWM: this process's own peak (ru_maxrss can carry the parent's from before the exec)
+    try:
+        for line in open("/proc/self/status"):
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
 sys.path.insert(0, sys.argv[2])
 from bench_engine import perturbed_runs
 from shoal.engine.options import SimulationOptions
@@ -108,10 +119,10 @@ n = int(sys.argv[1])
 runs = perturbed_runs(n)
 opts = SimulationOptions(record_interval=0, t_end=10.0)
 simulate(runs[:2], opts)
-before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+before = peak_mib()
 res = simulate(runs, opts)
-after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(json.dumps({"runs": n, "peak_rss_mib": after / 1024, "rss_before_mib": before / 1024,
+after = peak_mib()
+print(json.dumps({"runs": n, "peak_rss_mib": after, "rss_before_mib": before,
                   "diverged": int(res.diverged.sum())}))
 """
 
