@@ -164,6 +164,23 @@ def _mbar_mul(m11, m22, m23, m32, m33, c, s, y0, y1, y2):
 
 
 @kernel
+def _cbar_self(m11, m22, m32, full, c, s, y0, y1, y2):
+    """Cbar(psi, y) y (vessel.cbar_mul with x = y): kinematic -R M S(y_3) R^T y, or with
+    ``full`` the vessel's own C(R^T y) too."""
+    yb0 = c * y0 + s * y1
+    yb1 = -s * y0 + c * y1
+    sy0 = -y2 * yb1
+    sy1 = y2 * yb0
+    f0 = -m11 * sy0
+    f1 = -m22 * sy1
+    f2 = -m32 * sy1
+    f0 = f0 + -m22 * yb1 * y2 if full else f0
+    f1 = f1 + m11 * yb0 * y2 if full else f1
+    f2 = f2 + (m22 * yb1 * yb0 - m11 * yb0 * yb1) if full else f2
+    return c * f0 - s * f1, s * f0 + c * f1, f2
+
+
+@kernel
 def _reference(wk, j, lead):
     """eta_d, eta_d_dot, eta_d_ddot of lane j (formation.desired_state) from the leader."""
     lr = lead[5]
@@ -206,14 +223,10 @@ def _command(wk, j, ld, x, y, psi, r, c, s, ed0, ed1, z10, z11, z12, z30, z31, z
     full = wk[(R_PRM + P_CBAR) * W + j] > 0.5
     rf0, rf1, rf2, rf3, rf4, rf5, rf6, rf7, rf8 = _reference(wk, j, ld)
     # theta_hat = -Mbar z3 (vessel.mbar_mul)
-    yb0 = c * z30 + s * z31
-    yb1 = -s * z30 + c * z31
-    f0 = m11 * yb0
-    f1 = m22 * yb1 + m23 * z32
-    f2 = m32 * yb1 + m33 * z32
-    th0 = -(c * f0 - s * f1)
-    th1 = -(s * f0 + c * f1)
-    th2 = -f2
+    a0, a1, a2 = _mbar_mul(m11, m22, m23, m32, m33, c, s, z30, z31, z32)
+    th0 = -a0
+    th1 = -a1
+    th2 = -a2
     okind = wk[(R_PRM + P_OKIND) * W + j]
     if okind != OBS_ESO:  # a select: theta_hat = xi - Y Mbar eta_dot (HGO), or 0
         yg = wk[(R_PRM + P_OBS) * W + j]
@@ -251,28 +264,8 @@ def _command(wk, j, ld, x, y, psi, r, c, s, ed0, ed1, z10, z11, z12, z30, z31, z
     vdd0 = rf6 - K0 * ds0 * (ed0 - rf3)
     vdd1 = rf7 - K1 * ds1 * (ed1 - rf4)
     vdd2 = rf8 - K2 * ds2 * (r - rf5)
-    # Cbar(v_d) v_d (vessel.cbar_mul)
-    yb0 = c * vd0 + s * vd1
-    yb1 = -s * vd0 + c * vd1
-    sy0 = -vd2 * yb1
-    sy1 = vd2 * yb0
-    f0 = -m11 * sy0
-    f1 = -m22 * sy1
-    f2 = -m32 * sy1
-    f0 = f0 + -m22 * yb1 * vd2 if full else f0
-    f1 = f1 + m11 * yb0 * vd2 if full else f1
-    f2 = f2 + (m22 * yb1 * yb0 - m11 * yb0 * yb1) if full else f2
-    cb0 = c * f0 - s * f1
-    cb1 = s * f0 + c * f1
-    cb2 = f2
-    # Mbar v_d_dot
-    yb0 = c * vdd0 + s * vdd1
-    yb1 = -s * vdd0 + c * vdd1
-    f0 = m11 * yb0
-    f1 = m22 * yb1 + m23 * vdd2
-    mb2 = m32 * yb1 + m33 * vdd2
-    mb0 = c * f0 - s * f1
-    mb1 = s * f0 + c * f1
+    cb0, cb1, cb2 = _cbar_self(m11, m22, m32, full, c, s, vd0, vd1, vd2)  # Cbar(v_d) v_d
+    mb0, mb1, mb2 = _mbar_mul(m11, m22, m23, m32, m33, c, s, vdd0, vdd1, vdd2)  # Mbar v_d_dot
     g0 = cb0 + th0 - _sat_value(kind, wk[(q + 7) * W + j] * e0, w0, p0, ip0)
     g0 = g0 - _sat_value(kind, wk[(q + 10) * W + j] * ve0, w0, p0, ip0) + mb0
     g1 = cb1 + th1 - _sat_value(kind, wk[(q + 8) * W + j] * e1, w1, p1, ip1)
@@ -335,30 +328,14 @@ def _observer_rates(wk, j, kout, z10, z11, z12, z20, z21, z22, z30, z31, z32, m0
     m22 = wk[(R_PRM + P_MN22) * W + j]
     m32 = wk[(R_PRM + P_MN32) * W + j]
     full = wk[(R_PRM + P_CBAR) * W + j] > 0.5
-    eb0 = c * ed0 + s * ed1
-    eb1 = -s * ed0 + c * ed1
-    sy0 = -r * eb1
-    sy1 = r * eb0
-    f0 = -m11 * sy0
-    f1 = -m22 * sy1
-    f2 = -m32 * sy1
-    f0 = f0 + -m22 * eb1 * r if full else f0
-    f1 = f1 + m11 * eb0 * r if full else f1
-    f2 = f2 + (m22 * eb1 * eb0 - m11 * eb0 * eb1) if full else f2
-    cc0 = c * f0 - s * f1
-    cc1 = s * f0 + c * f1
+    cc0, cc1, cc2 = _cbar_self(m11, m22, m32, full, c, s, ed0, ed1, r)  # Cbar(eta_dot) eta_dot
     rt0 = c * ta0 - s * ta1
     rt1 = s * ta0 + c * ta1
-    q0 = rt0 - cc0
-    q1 = rt1 - cc1
-    q2 = ta2 - f2
-    yb0 = c * q0 + s * q1
-    yb1 = -s * q0 + c * q1
-    f0 = wk[(R_PRM + P_IN11) * W + j] * yb0
-    f1 = wk[(R_PRM + P_IN22) * W + j] * yb1 + wk[(R_PRM + P_IN23) * W + j] * q2
-    gb2 = wk[(R_PRM + P_IN32) * W + j] * yb1 + wk[(R_PRM + P_IN33) * W + j] * q2
-    gb0 = c * f0 - s * f1
-    gb1 = s * f0 + c * f1
+    gb0, gb1, gb2 = _mbar_mul(  # Mbar^-1 (R tau - Cbar eta_dot), M^-1's entries in place of M's
+        wk[(R_PRM + P_IN11) * W + j], wk[(R_PRM + P_IN22) * W + j],
+        wk[(R_PRM + P_IN23) * W + j], wk[(R_PRM + P_IN32) * W + j],
+        wk[(R_PRM + P_IN33) * W + j], c, s, rt0 - cc0, rt1 - cc1, ta2 - cc2,
+    )  # fmt: skip
     q = R_PRM + P_OBS  # l1, l2, l3, d1, d2, d3, d1^(beta-1), d2^(beta-1), d3^(beta-1)
     l1 = wk[q * W + j]
     l2 = wk[(q + 1) * W + j]
@@ -386,6 +363,10 @@ def _observer_rates(wk, j, kout, z10, z11, z12, z20, z21, z22, z30, z31, z32, m0
     m33 = wk[(R_PRM + P_MN33) * W + j]
     yg = wk[q * W + j]
     h0, h1, h2 = _mbar_mul(m11, m22, m23, m32, m33, c, s, ed0, ed1, r)
+    eb0 = c * ed0 + s * ed1
+    eb1 = -s * ed0 + c * ed1
+    sy0 = -r * eb1
+    sy1 = r * eb0
     mb0 = m11 * eb0
     mb1 = m22 * eb1 + m23 * r
     t0 = -r * mb1 - m11 * sy0
@@ -395,7 +376,7 @@ def _observer_rates(wk, j, kout, z10, z11, z12, z20, z21, z22, z30, z31, z32, m0
     md2 = -m32 * sy1
     x0 = -yg * (z10 - yg * h0) + yg * (rt0 - cc0 + md0)
     x1 = -yg * (z11 - yg * h1) + yg * (rt1 - cc1 + md1)
-    x2 = -yg * (z12 - yg * h2) + yg * (ta2 - f2 + md2)
+    x2 = -yg * (z12 - yg * h2) + yg * (ta2 - cc2 + md2)
     okind = wk[(R_PRM + P_OKIND) * W + j]
     eso = okind == OBS_ESO
     hgo = okind == OBS_HGO

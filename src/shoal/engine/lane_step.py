@@ -46,6 +46,8 @@ from shoal.engine.lane_stage import (
     S_LEAD,
     S_TSIN,
     W,
+    _cbar_self,
+    _mbar_mul,
     _sample,
     _stage,
     _stage_held,
@@ -113,29 +115,12 @@ def _theta(wk, j):
     b1 = r * u + a1
     e0 = c * b0 - s * b1
     e1 = s * b0 + c * b1
-    yb0 = c * e0 + s * e1
-    yb1 = -s * e0 + c * e1
-    f0 = m11 * yb0
-    f1 = m22 * yb1 + m23 * a2
-    mb2 = m32 * yb1 + m33 * a2
-    mb0 = c * f0 - s * f1
-    mb1 = s * f0 + c * f1
-    yb0 = c * ed0 + s * ed1
-    yb1 = -s * ed0 + c * ed1
-    sy0 = -r * yb1
-    sy1 = r * yb0
-    f0 = -m11 * sy0
-    f1 = -m22 * sy1
-    f2 = -m32 * sy1
-    f0 = f0 + -m22 * yb1 * r if full else f0
-    f1 = f1 + m11 * yb0 * r if full else f1
-    f2 = f2 + (m22 * yb1 * yb0 - m11 * yb0 * yb1) if full else f2
-    cb0 = c * f0 - s * f1
-    cb1 = s * f0 + c * f1
+    mb0, mb1, mb2 = _mbar_mul(m11, m22, m23, m32, m33, c, s, e0, e1, a2)
+    cb0, cb1, cb2 = _cbar_self(m11, m22, m32, full, c, s, ed0, ed1, r)
     t0 = wk[(o + O_TAU) * W + j]
     t1 = wk[(o + O_TAU + 1) * W + j]
     t2 = wk[(o + O_TAU + 2) * W + j]
-    return (c * t0 - s * t1 - mb0 - cb0, s * t0 + c * t1 - mb1 - cb1, t2 - mb2 - f2)
+    return (c * t0 - s * t1 - mb0 - cb0, s * t0 + c * t1 - mb1 - cb1, t2 - mb2 - cb2)
 
 
 @kernel(inline="always")

@@ -300,6 +300,7 @@ def simulate(
     net_totals = np.full((len(runs), v_max, len(NETWORK_METRIC_FIELDS)), np.nan)
     settings = options.settings_vector()
     n_eval = options.n_steps + 1
+    out = (records, acc, status, failure)
 
     groups: dict[tuple, list[int]] = {}
     for i, r in enumerate(runs):
@@ -325,10 +326,7 @@ def simulate(
             coop = first.cooperative
             if lanes is not False and not any(lane_reason(r, options) for r in grp):
                 whole = len(idx) == len(runs) and n_v == v_max and n_ch == N_CHANNELS
-                g_rec = records if whole else np.empty((len(grp), n_rec, n_v, N_CHANNELS))
-                g_acc = acc if whole else np.empty((len(grp), n_v, N_METRICS))
-                g_status = status if whole else np.zeros(len(grp), dtype=np.int64)
-                g_fail = failure if whole else np.full((len(grp), 9), np.nan)
+                g_out = _group_outputs(out, len(grp), n_v, N_CHANNELS, whole)
 
                 def on_chunk(steps):
                     nonlocal done
@@ -336,14 +334,9 @@ def simulate(
                     if progress is not None:
                         progress(done, total)
 
-                wall += simulate_lanes(grp, options, g_rec, g_acc, g_status, g_fail, threads,
-                                       on_chunk, _CHUNK_SECONDS)  # fmt: skip
+                wall += simulate_lanes(grp, options, *g_out, threads, on_chunk, _CHUNK_SECONDS)
                 if not whole:
-                    for k, i in enumerate(idx):
-                        records[i, :, :n_v, :N_CHANNELS] = g_rec[k]
-                        acc[i, :n_v] = g_acc[k]
-                        status[i] = g_status[k]
-                        failure[i] = g_fail[k]
+                    _scatter_group(out, idx, g_out)
                 continue
             module, discrete = _scheme(
                 first.observer, first.controller, options.control_every > 0, world, coop
@@ -357,10 +350,8 @@ def simulate(
             model_nom, x0, obs_p = packed[0], packed[3], packed[9]
             g_ch = (N_CHANNELS_WORLD if world else N_CHANNELS) + (N_CHANNELS_NETWORK if coop else 0)
             whole = len(idx) == len(runs) and n_v == v_max and g_ch == n_ch
-            g_rec = records if whole else np.empty((len(grp), n_rec, n_v, g_ch))
-            g_acc = acc if whole else np.empty((len(grp), n_v, N_METRICS))
-            g_status = status if whole else np.zeros(len(grp), dtype=np.int64)
-            g_fail = failure if whole else np.full((len(grp), 9), np.nan)
+            g_out = _group_outputs(out, len(grp), n_v, g_ch, whole)
+            g_rec, g_acc, g_status, g_fail = g_out
             xo = np.empty((len(grp), n_v, first.observer.n_states))
             g_settings = settings
             if world:
@@ -412,17 +403,35 @@ def simulate(
                 for k, i in enumerate(idx):
                     net_totals[i, :n_v] = totals[k]
             if not whole:
-                for k, i in enumerate(idx):
-                    records[i, :, :n_v, :g_ch] = g_rec[k]
-                    acc[i, :n_v] = g_acc[k]
-                    status[i] = g_status[k]
-                    failure[i] = g_fail[k]
+                _scatter_group(out, idx, g_out)
     finally:
         numba.set_num_threads(old_threads)
     acc[status != STATUS_OK] = np.nan
     net_totals[status != STATUS_OK] = np.nan
     time = np.arange(n_rec) * options.record_every * options.dt
     return BatchResult(runs, options, time, records, acc, status, failure, wall, net_totals)
+
+
+def _group_outputs(out, n_runs: int, n_v: int, n_ch: int, whole: bool) -> tuple:
+    """A group's (records, accumulators, status, failure): the batch's own arrays when the
+    group is the whole batch, else arrays of the group's shape (see :func:`_scatter_group`)."""
+    if whole:
+        return out
+    n_rec = out[0].shape[1]
+    return (np.empty((n_runs, n_rec, n_v, n_ch)), np.empty((n_runs, n_v, N_METRICS)),
+            np.zeros(n_runs, dtype=np.int64), np.full((n_runs, 9), np.nan))  # fmt: skip
+
+
+def _scatter_group(out, idx: list[int], group: tuple) -> None:
+    """Copy a group's outputs into the batch's arrays at its runs' places ``idx``."""
+    records, acc, status, failure = out
+    g_rec, g_acc, g_status, g_fail = group
+    n_v, n_ch = g_rec.shape[2], g_rec.shape[3]
+    for k, i in enumerate(idx):
+        records[i, :, :n_v, :n_ch] = g_rec[k]
+        acc[i, :n_v] = g_acc[k]
+        status[i] = g_status[k]
+        failure[i] = g_fail[k]
 
 
 def _pack(grp: list[Run]):
