@@ -308,3 +308,18 @@ def test_the_console_script_exits_at_once_after_an_interrupt(monkeypatch):
     with pytest.raises(SystemExit) as end:
         entry.console()
     assert end.value.code == 0 and codes == [143]
+
+    def caught(argv=None):  # shoal tune catches the interrupt itself and exits with 130
+        raise SystemExit(130)
+
+    monkeypatch.setattr(entry, "main", caught)
+    entry.console()
+    assert codes == [143, 130]
+
+    def failed(argv=None):
+        raise SystemExit(2)
+
+    monkeypatch.setattr(entry, "main", failed)
+    with pytest.raises(SystemExit) as end:
+        entry.console()
+    assert end.value.code == 2 and codes == [143, 130]

@@ -103,7 +103,12 @@ def console() -> None:
     """
     try:
         main()
-    except InterruptedExit as end:
+    except SystemExit as end:
+        # a command that caught the interrupt itself (shoal tune puts its trial back and
+        # exits with 130 or 143) ends the same way: seen once as exit -6 ("PyThreadState_Get:
+        # the function must be called with the GIL held ... finalizing")
+        if not isinstance(end, InterruptedExit) and end.code not in (130, 143):
+            raise
         for stream in (sys.stdout, sys.stderr):
             try:
                 stream.flush()
